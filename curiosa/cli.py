@@ -1,0 +1,67 @@
+"""The ``curiosa`` command line: a thin typer layer over the public Python API.
+
+Each command lives in a module of :mod:`curiosa.commands` that defines
+``register(app, bench_app)``; modules are found automatically, so adding a command
+touches no shared file.
+"""
+
+from __future__ import annotations
+
+import importlib
+import pkgutil
+import sys
+
+import typer
+
+from . import commands
+from .errors import CuriosaError
+
+app = typer.Typer(
+    name="curiosa",
+    help="Curiosity-driven knowledge acquisition: salient objects, unsupervised object "
+    "learning and word meanings (after Ramik 2012).",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+bench_app = typer.Typer(
+    help="Benchmarks: results go to bench/results/ (JSON + markdown).",
+    no_args_is_help=True,
+)
+app.add_typer(bench_app, name="bench")
+
+
+def _register_all() -> None:
+    for info in sorted(pkgutil.iter_modules(commands.__path__), key=lambda m: m.name):
+        if info.name.startswith("_"):
+            continue
+        module = importlib.import_module(f"{commands.__name__}.{info.name}")
+        module.register(app, bench_app)
+
+
+_register_all()
+
+
+def main() -> None:
+    """Entry point: run the app, turning curiosa's own errors into one clear line."""
+    try:
+        app(standalone_mode=False)
+    except CuriosaError as exc:
+        typer.secho(f"error: {exc}", fg=typer.colors.RED, err=True)
+        sys.exit(2)
+    except typer.Exit as exc:
+        sys.exit(exc.exit_code)
+    except typer.Abort:
+        typer.secho("aborted", err=True)
+        sys.exit(130)
+    except Exception as exc:  # click usage errors
+        import click
+
+        if isinstance(exc, click.ClickException):
+            exc.show()
+            sys.exit(exc.exit_code)
+        raise
+
+
+if __name__ == "__main__":
+    main()

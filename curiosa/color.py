@@ -1,0 +1,108 @@
+"""The spherical interpretation of RGB (siRGB, thesis §3.3.1, spec §1).
+
+A pixel's RGB vector is written in spherical coordinates: its length ``l`` is the
+intensity, its two angles (zenith ``theta`` from the blue axis and azimuth ``phi`` in the
+red–green plane) are the chromaticity, which does not change when the light gets brighter
+or dimmer (shadows, shading). All three are rescaled to [0, 255].
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from ._validate import as_rgb_image
+
+_ANGLE_SCALE = 255.0 / (math.pi / 2.0)
+_INTENSITY_SCALE = 1.0 / math.sqrt(3.0)
+# Black has no direction; it gets the chromaticity of the grey axis (R = G = B) so that it
+# behaves as achromatic everywhere (spec §1).
+BLACK_THETA = float(math.acos(1.0 / math.sqrt(3.0)) * _ANGLE_SCALE)
+BLACK_PHI = float(math.pi / 4.0 * _ANGLE_SCALE)
+
+
+@numba.njit(cache=True, nogil=True)
+def _sirgb_kernel(img, theta, phi, lum, sat):
+    h, w = img.shape[0], img.shape[1]
+    for y in range(h):
+        for x in range(w):
+            r = np.float32(img[y, x, 0])
+            g = np.float32(img[y, x, 1])
+            b = np.float32(img[y, x, 2])
+            n = math.sqrt(r * r + g * g + b * b)
+            if n > 0.0:
+                c = b / n
+                if c > 1.0:
+                    c = 1.0
+                theta[y, x] = math.acos(c) * _ANGLE_SCALE
+                phi[y, x] = math.atan2(g, r) * _ANGLE_SCALE
+            else:
+                theta[y, x] = BLACK_THETA
+                phi[y, x] = BLACK_PHI
+            lum[y, x] = n * _INTENSITY_SCALE
+            mx = max(r, max(g, b))
+            mn = min(r, min(g, b))
+            sat[y, x] = (mx - mn) / 255.0
+
+
+def sirgb_and_saturation(
+    image: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """siRGB channels and the RGB saturation in one pass.
+
+    Parameters
+    ----------
+    image : (H, W, 3) uint8 ndarray
+        RGB image.
+
+    Returns
+    -------
+    theta, phi, l : (H, W) float32 ndarrays in [0, 255]
+        Zenith, azimuth and intensity.
+    saturation : (H, W) float32 ndarray in [0, 1]
+        ``(max(R, G, B) - min(R, G, B)) / 255``, the ``C_c`` of Eq. 3.
+    """
+    img = as_rgb_image(image)
+    h, w = img.shape[:2]
+    theta = np.empty((h, w), np.float32)
+    phi = np.empty((h, w), np.float32)
+    lum = np.empty((h, w), np.float32)
+    sat = np.empty((h, w), np.float32)
+    _sirgb_kernel(img, theta, phi, lum, sat)
+    return theta, phi, lum, sat
+
+
+def to_sirgb(image: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Convert an RGB image to siRGB (spherical RGB).
+
+    ``l = |RGB| / sqrt(3)``, ``phi = atan2(G, R)``, ``theta = arccos(B / |RGB|)``; the
+    angles (in [0, pi/2]) are scaled by ``255 / (pi/2)``. Black pixels, which have no
+    chromaticity, get that of the grey axis (``BLACK_THETA``, ``BLACK_PHI``).
+
+    Parameters
+    ----------
+    image : (H, W, 3) uint8 ndarray
+        RGB image, as returned by :func:`curiosa.load_image`.
+
+    Returns
+    -------
+    theta, phi, l : (H, W) float32 ndarrays in [0, 255]
+        Zenith angle, azimuth angle and intensity. White is (BLACK_THETA, BLACK_PHI, 255).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> theta, phi, l = to_sirgb(np.full((8, 8, 3), 255, np.uint8))
+    >>> round(float(l[0, 0]))
+    255
+    """
+    theta, phi, lum, _ = sirgb_and_saturation(image)
+    return theta, phi, lum
+
+
+def saturation(image: np.ndarray) -> np.ndarray:
+    """RGB saturation ``(max - min) / 255`` of each pixel, (H, W) float32 in [0, 1]."""
+    img = as_rgb_image(image).astype(np.int16)
+    return ((img.max(axis=2) - img.min(axis=2)) / np.float32(255.0)).astype(np.float32)

@@ -1,0 +1,1 @@
+"""CLI command modules; each defines ``register(app, bench_app)`` (see :mod:`curiosa.cli`)."""

@@ -1,0 +1,152 @@
+"""The two shipped configurations of the perception pipeline (spec §11).
+
+``thesis``
+    The algorithms as the thesis prints them, with the spec's corrections: segmentation
+    compares a pixel with its neighbouring *pixel* (Algorithm 3), Eq. 5 as the spec
+    decides it, both maps scaled to [0, 1] by their largest possible value before Eq. 6,
+    extraction with t_S = 50 % of the maximal saliency and t_var = 20 (0–255 scale), and
+    the centre–surround feature evaluated at every pixel.
+``default``
+    Measured changes that make curiosa better on real data (see ``bench/results`` and
+    the README): a pixel is compared with the running mean of the neighbouring *region*
+    (no chaining through gradual changes), tiny regions are folded into their nearest
+    neighbour, both maps are stretched to [0, 1] per image, a segment is salient when its
+    mean saliency exceeds a multiple of the map's mean (the field's adaptive threshold),
+    and the smooth centre–surround feature is evaluated on a coarse grid and
+    interpolated.
+
+Functions take ``config="default"`` (or ``"thesis"``, or a :class:`PerceptionConfig`) and
+keyword overrides of single parameters.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields, replace
+from typing import Any
+
+from .errors import ParameterError
+
+
+@dataclass(frozen=True)
+class PerceptionConfig:
+    """Every parameter of saliency, segmentation and extraction.
+
+    Attributes
+    ----------
+    bins : int
+        Histogram bins per channel of the centre–surround feature (Eq. 4).
+    eq5 : {"spec", "printed"}
+        ``"spec"``: sigma(c) weights the chromatic term, as in Eq. 3 (the spec's decision);
+        ``"printed"``: sigma(c) weights the intensity term, as Eq. 5 is printed.
+    scaling : {"fixed", "max"}
+        How M (0–255) and D (0–2) are brought to [0, 1] before Eq. 6: ``"fixed"`` divides
+        by the largest possible value (255 and 2); ``"max"`` divides each by its maximum
+        over the image.
+    stride : int
+        Grid step (pixels at 320 px long side; scaled with the image) at which the
+        centre–surround feature is evaluated before bilinear interpolation; 1 = every
+        pixel.
+    smooth : bool
+        Apply the final Gaussian (3x3 at 320x240, scaled with the image).
+    delta, a, b, c : float
+        Segmentation threshold (0–255 units of the hybrid distance) and the chromatic
+        activation parameters of Eq. 7 (a <= b, all in [0, 1]).
+    compare : {"pixel", "region"}
+        What a pixel is compared with in Algorithm 3: the neighbouring pixel (thesis) or
+        the running mean of the neighbouring region.
+    min_size : float
+        Regions smaller than this fraction of the image are merged into their nearest
+        adjacent region after the raster pass (0 = off).
+    threshold : {"absolute", "adaptive"}
+        ``"absolute"``: keep a segment if its mean saliency > ``t_s`` (fraction of the
+        maximal saliency, Eq. 11); ``"adaptive"``: if it is > ``t_s`` times the mean of
+        the saliency map.
+    t_s : float
+        Mean-saliency threshold (see ``threshold``).
+    t_var : float
+        Saliency-variance threshold on the 0–255 scale (Eq. 11); 0 disables it.
+    min_area : float
+        Smallest object, as a fraction of the image area.
+    """
+
+    bins: int = 16
+    eq5: str = "spec"
+    scaling: str = "max"
+    stride: int = 4
+    smooth: bool = True
+    delta: float = 20.0
+    a: float = 0.1
+    b: float = 0.4
+    c: float = 0.8
+    compare: str = "region"
+    min_size: float = 0.0005
+    threshold: str = "adaptive"
+    t_s: float = 1.5
+    t_var: float = 0.0
+    min_area: float = 0.01
+
+    def __post_init__(self) -> None:
+        checks = {
+            "bins": 2 <= self.bins <= 256,
+            "eq5": self.eq5 in ("spec", "printed"),
+            "scaling": self.scaling in ("fixed", "max"),
+            "stride": self.stride >= 1,
+            "delta": self.delta > 0,
+            "a": 0.0 <= self.a <= 1.0,
+            "b": 0.0 <= self.b <= 1.0,
+            "c": 0.0 <= self.c <= 1.0,
+            "compare": self.compare in ("pixel", "region"),
+            "min_size": 0.0 <= self.min_size < 1.0,
+            "threshold": self.threshold in ("absolute", "adaptive"),
+            "t_s": self.t_s >= 0,
+            "t_var": self.t_var >= 0,
+            "min_area": 0.0 <= self.min_area < 1.0,
+        }
+        bad = [k for k, ok in checks.items() if not ok]
+        if bad:
+            k = bad[0]
+            raise ParameterError(f"invalid value for {k}: {getattr(self, k)!r}")
+
+
+THESIS = PerceptionConfig(
+    bins=16,
+    eq5="spec",
+    scaling="fixed",
+    stride=1,
+    smooth=True,
+    delta=20.0,
+    a=0.1,
+    b=0.4,
+    c=0.8,
+    compare="pixel",
+    min_size=0.0,
+    threshold="absolute",
+    t_s=0.5,
+    t_var=20.0,
+    min_area=0.01,
+)
+DEFAULT = PerceptionConfig()
+CONFIGS: dict[str, PerceptionConfig] = {"thesis": THESIS, "default": DEFAULT}
+_FIELDS = {f.name for f in fields(PerceptionConfig)}
+
+
+def resolve_config(config: str | PerceptionConfig = "default", **overrides: Any) -> PerceptionConfig:
+    """Return the named (or given) configuration with ``overrides`` applied.
+
+    Raises ParameterError for an unknown configuration name or parameter.
+    """
+    if isinstance(config, PerceptionConfig):
+        base = config
+    elif isinstance(config, str) and config in CONFIGS:
+        base = CONFIGS[config]
+    else:
+        raise ParameterError(
+            f"unknown configuration {config!r}; choose one of {sorted(CONFIGS)}"
+        )
+    unknown = set(overrides) - _FIELDS
+    if unknown:
+        raise ParameterError(
+            f"unknown parameter(s) {sorted(unknown)}; known: {sorted(_FIELDS)}"
+        )
+    clean = {k: v for k, v in overrides.items() if v is not None}
+    return replace(base, **clean) if clean else base

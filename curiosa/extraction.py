@@ -1,0 +1,244 @@
+"""Salient object extraction (thesis §3.4.2, Eq. 11; spec §4).
+
+The image is segmented; every segment whose saliency is high enough (and, in the
+thesis configuration, varied enough) is kept; the kept segments' connected components
+larger than ``min_area`` of the image are the salient objects, several per image when
+several stand out. Each object becomes a :class:`Fragment`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import cv2
+import numba
+import numpy as np
+
+from ._validate import MIN_SIDE, as_rgb_image, check_p
+from .color import sirgb_and_saturation
+from .config import PerceptionConfig, resolve_config
+from .saliency import saliency_from_channels
+from .segmentation import segment_channels
+
+
+@dataclass
+class Fragment:
+    """One salient object cut out of an image.
+
+    Attributes
+    ----------
+    mask : (H, W) bool ndarray
+        The object's pixels in the source image.
+    bbox : tuple of int
+        ``(x, y, w, h)`` of the mask's bounding box.
+    area : int
+        Number of pixels in the mask.
+    mean_saliency : float
+        Mean of the saliency map over the mask, in [0, 1].
+    segments : list of int
+        Labels (in the segmentation) of the segments that make up the object.
+    image : (H, W, 3) uint8 ndarray
+        The source image (a reference, not a copy).
+    """
+
+    mask: np.ndarray
+    bbox: tuple[int, int, int, int]
+    area: int
+    mean_saliency: float
+    segments: list[int] = field(default_factory=list)
+    image: np.ndarray | None = field(default=None, repr=False)
+
+    def crop(self, masked: bool = True, background: int = 0) -> np.ndarray:
+        """The object's bounding box cut from the source image.
+
+        Parameters
+        ----------
+        masked : bool
+            Paint pixels outside the object with ``background`` (the cut-out the thesis
+            learns from); False returns the plain rectangle.
+        background : int in [0, 255]
+
+        Returns
+        -------
+        (h, w, 3) uint8 ndarray
+        """
+        if self.image is None:
+            raise ValueError("this fragment has no source image attached")
+        x, y, w, h = self.bbox
+        out = self.image[y : y + h, x : x + w].copy()
+        if masked:
+            out[~self.mask[y : y + h, x : x + w]] = background
+        return out
+
+    def crop_mask(self) -> np.ndarray:
+        """The mask inside the bounding box, (h, w) bool."""
+        x, y, w, h = self.bbox
+        return self.mask[y : y + h, x : x + w].copy()
+
+    def to_dict(self) -> dict:
+        """JSON-ready summary (no pixel data)."""
+        return {
+            "bbox": [int(v) for v in self.bbox],
+            "area": int(self.area),
+            "mean_saliency": round(float(self.mean_saliency), 4),
+            "segments": len(self.segments),
+        }
+
+
+@dataclass
+class Extraction:
+    """Everything :func:`extract` computed for one image (for reports and debugging).
+
+    Attributes
+    ----------
+    fragments : list of Fragment
+    saliency : (H, W) float32 in [0, 1]
+        Final saliency map (Eq. 6).
+    labels : (H, W) int32
+        Segmentation.
+    selected : (H, W) bool
+        Union of the segments kept by Eq. 11 (before the area filter).
+    global_map, local_map : (H, W) float32
+        M (Eq. 3, 0–255) and D (Eq. 5, 0–2).
+    p : float
+        The attention scale used.
+    """
+
+    fragments: list[Fragment]
+    saliency: np.ndarray
+    labels: np.ndarray
+    selected: np.ndarray
+    global_map: np.ndarray
+    local_map: np.ndarray
+    p: float
+
+
+@numba.njit(cache=True, nogil=True)
+def _segment_stats(labels, sal, nlab):
+    cnt = np.zeros(nlab, np.float64)
+    s1 = np.zeros(nlab, np.float64)
+    s2 = np.zeros(nlab, np.float64)
+    h, w = labels.shape
+    for y in range(h):
+        for x in range(w):
+            k = labels[y, x]
+            v = sal[y, x]
+            cnt[k] += 1.0
+            s1[k] += v
+            s2[k] += v * v
+    mean = s1 / np.maximum(cnt, 1.0)
+    var = s2 / np.maximum(cnt, 1.0) - mean * mean
+    return cnt, mean, np.maximum(var, 0.0)
+
+
+def select_segments(labels: np.ndarray, sal: np.ndarray, cfg: PerceptionConfig) -> np.ndarray:
+    """Eq. 11: boolean per segment label, True where the segment is salient."""
+    nlab = int(labels.max()) + 1
+    _, mean, var = _segment_stats(labels, sal, nlab)
+    if cfg.threshold == "absolute":
+        keep = mean > cfg.t_s
+    else:
+        keep = mean > cfg.t_s * float(sal.mean())
+    if cfg.t_var > 0:
+        keep &= var * (255.0**2) > cfg.t_var
+    return keep
+
+
+def _fragments_from_selection(image, labels, sal, keep, cfg) -> tuple[list[Fragment], np.ndarray]:
+    selected = keep[labels]
+    h, w = labels.shape
+    if not selected.any():
+        return [], selected
+    n, comp, stats, _ = cv2.connectedComponentsWithStats(selected.view(np.uint8), connectivity=8)
+    min_px = max(1.0, cfg.min_area * h * w)
+    frags: list[Fragment] = []
+    for k in range(1, n):
+        area = int(stats[k, cv2.CC_STAT_AREA])
+        if area <= min_px:
+            continue
+        x, y = int(stats[k, cv2.CC_STAT_LEFT]), int(stats[k, cv2.CC_STAT_TOP])
+        bw, bh = int(stats[k, cv2.CC_STAT_WIDTH]), int(stats[k, cv2.CC_STAT_HEIGHT])
+        sub = comp[y : y + bh, x : x + bw] == k
+        mask = np.zeros((h, w), bool)
+        mask[y : y + bh, x : x + bw] = sub
+        segs = np.unique(labels[y : y + bh, x : x + bw][sub]).tolist()
+        frags.append(
+            Fragment(
+                mask=mask,
+                bbox=(x, y, bw, bh),
+                area=area,
+                mean_saliency=float(sal[y : y + bh, x : x + bw][sub].mean()),
+                segments=segs,
+                image=image,
+            )
+        )
+    frags.sort(key=lambda f: f.mean_saliency * f.area, reverse=True)
+    return frags, selected
+
+
+def extract(
+    image: np.ndarray,
+    p: float | None = 0.4,
+    *,
+    config: str | PerceptionConfig = "default",
+    **params,
+) -> Extraction:
+    """Run the whole pipeline and return every intermediate result.
+
+    Same parameters as :func:`extract_objects`; returns an :class:`Extraction`.
+    """
+    cfg = resolve_config(config, **params)
+    img = as_rgb_image(image)
+    theta, phi, lum, sat = sirgb_and_saturation(img)
+    if p is None:
+        from .attention import estimate_p
+
+        p = estimate_p(img, config=cfg, channels=(theta, phi, lum))
+    p = check_p(p)
+    sal, m, d = saliency_from_channels(theta, phi, lum, sat, p, cfg)
+    labels = segment_channels(theta, phi, lum, cfg)
+    if min(img.shape[:2]) <= MIN_SIDE or float(sal.max()) <= 0.0:
+        # Too small to hold an object of 1 % area with surround, or nothing stands out.
+        return Extraction([], sal, labels, np.zeros(labels.shape, bool), m, d, p)
+    keep = select_segments(labels, sal, cfg)
+    frags, selected = _fragments_from_selection(img, labels, sal, keep, cfg)
+    return Extraction(frags, sal, labels, selected, m, d, p)
+
+
+def extract_objects(
+    image: np.ndarray,
+    p: float | None = 0.4,
+    *,
+    config: str | PerceptionConfig = "default",
+    **params,
+) -> list[Fragment]:
+    """Find every salient object in an image (thesis §3.4).
+
+    Parameters
+    ----------
+    image : (H, W, 3) uint8 ndarray
+        RGB image.
+    p : float in (0, 1] or None, default 0.4
+        Visual attention scale. None lets the learned attention-scale estimator
+        (thesis §3.6) choose it per image when it is installed.
+    config : {"default", "thesis"} or PerceptionConfig
+        Parameter set (see :mod:`curiosa.config`).
+    **params
+        Overrides of single parameters (``delta``, ``t_s``, ``min_area`` ...).
+
+    Returns
+    -------
+    list of Fragment
+        Most salient first (by mean saliency times area). Empty when nothing stands out
+        (uniform, all-black or tiny images).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> img = np.full((240, 320, 3), 120, np.uint8)
+    >>> yy, xx = np.mgrid[:240, :320]
+    >>> img[(yy - 120) ** 2 + (xx - 160) ** 2 < 40 ** 2] = (230, 20, 20)
+    >>> [f.bbox for f in extract_objects(img)]
+    [(120, 80, 81, 81)]
+    """
+    return extract(image, p, config=config, **params).fragments

@@ -1,0 +1,270 @@
+"""The saliency map of thesis §3.3.2 (spec §2): global colour contrast, a local
+centre–surround histogram contrast computed with integral histograms, and their fusion.
+
+The public function is :func:`saliency_map`; :func:`global_saliency` and
+:func:`center_surround` return the two parts (Eq. 3 and Eq. 5) on their own scales.
+"""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numba
+import numpy as np
+
+from ._validate import as_rgb_image, check_p
+from .color import sirgb_and_saturation
+from .config import PerceptionConfig, resolve_config
+
+_SQRT2 = math.sqrt(2.0)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _sigmoid(c):
+    return 1.0 / (1.0 + math.exp(-c))
+
+
+@numba.njit(cache=True, nogil=True)
+def _global_kernel(theta, phi, lum, sat, out):
+    h, w = lum.shape
+    n = h * w
+    st = 0.0
+    sp = 0.0
+    sl = 0.0
+    for y in range(h):
+        for x in range(w):
+            st += theta[y, x]
+            sp += phi[y, x]
+            sl += lum[y, x]
+    mt = st / n
+    mp = sp / n
+    ml = sl / n
+    for y in range(h):
+        for x in range(w):
+            dt = mt - theta[y, x]
+            dp = mp - phi[y, x]
+            m_chroma = math.sqrt(dt * dt + dp * dp)
+            m_int = abs(ml - lum[y, x])
+            s = _sigmoid(10.0 * (sat[y, x] - 0.5))
+            out[y, x] = s * m_chroma + (1.0 - s) * m_int
+
+
+@numba.njit(cache=True, nogil=True)
+def _center_surround_kernel(theta, phi, lum, sat, bins, s, rc, rq, printed_eq5):
+    """Centre–surround histogram contrast on a grid of s x s pixel blocks.
+
+    The integral histogram is built over blocks, so a window of (2 rc + 1) blocks is
+    summed with four look-ups per bin whatever its size (Porikli 2005). Returns the
+    feature D at every block, (ceil(H/s), ceil(W/s)) float32 in [0, 2].
+    """
+    h, w = lum.shape
+    nby = (h + s - 1) // s
+    nbx = (w + s - 1) // s
+    ih = np.zeros((nby + 1, nbx + 1, 3, bins), np.int32)
+    isat = np.zeros((nby + 1, nbx + 1), np.float64)
+    icnt = np.zeros((nby + 1, nbx + 1), np.int32)
+    scale = bins / 256.0
+    for y in range(h):
+        by = y // s + 1
+        for x in range(w):
+            bx = x // s + 1
+            ih[by, bx, 0, min(int(lum[y, x] * scale), bins - 1)] += 1
+            ih[by, bx, 1, min(int(phi[y, x] * scale), bins - 1)] += 1
+            ih[by, bx, 2, min(int(theta[y, x] * scale), bins - 1)] += 1
+            isat[by, bx] += sat[y, x]
+            icnt[by, bx] += 1
+    # Inclusive prefix sums over both block axes.
+    for by in range(1, nby + 1):
+        for bx in range(1, nbx + 1):
+            isat[by, bx] += isat[by - 1, bx] + isat[by, bx - 1] - isat[by - 1, bx - 1]
+            icnt[by, bx] += icnt[by - 1, bx] + icnt[by, bx - 1] - icnt[by - 1, bx - 1]
+            for ch in range(3):
+                for i in range(bins):
+                    ih[by, bx, ch, i] += (
+                        ih[by - 1, bx, ch, i] + ih[by, bx - 1, ch, i] - ih[by - 1, bx - 1, ch, i]
+                    )
+    out = np.empty((nby, nbx), np.float32)
+    d = np.empty(3, np.float64)
+    for by in range(nby):
+        cy0 = max(by - rc, 0)
+        cy1 = min(by + rc + 1, nby)
+        qy0 = max(by - rq, 0)
+        qy1 = min(by + rq + 1, nby)
+        for bx in range(nbx):
+            cx0 = max(bx - rc, 0)
+            cx1 = min(bx + rc + 1, nbx)
+            qx0 = max(bx - rq, 0)
+            qx1 = min(bx + rq + 1, nbx)
+            nc = icnt[cy1, cx1] - icnt[cy0, cx1] - icnt[cy1, cx0] + icnt[cy0, cx0]
+            nq = icnt[qy1, qx1] - icnt[qy0, qx1] - icnt[qy1, qx0] + icnt[qy0, qx0]
+            nr = nq - nc
+            if nr <= 0 or nc <= 0:
+                out[by, bx] = 0.0
+                continue
+            inv_c = 1.0 / nc
+            inv_r = 1.0 / nr
+            for ch in range(3):
+                acc = 0.0
+                for i in range(bins):
+                    hc = (
+                        ih[cy1, cx1, ch, i] - ih[cy0, cx1, ch, i]
+                        - ih[cy1, cx0, ch, i] + ih[cy0, cx0, ch, i]
+                    )
+                    hq = (
+                        ih[qy1, qx1, ch, i] - ih[qy0, qx1, ch, i]
+                        - ih[qy1, qx0, ch, i] + ih[qy0, qx0, ch, i]
+                    )
+                    acc += abs(hc * inv_c - (hq - hc) * inv_r)
+                d[ch] = acc
+            msat = (
+                isat[cy1, cx1] - isat[cy0, cx1] - isat[cy1, cx0] + isat[cy0, cx0]
+            ) * inv_c
+            sg = _sigmoid(10.0 * (msat - 0.5))
+            chroma = max(d[1], d[2])
+            if printed_eq5:
+                out[by, bx] = sg * d[0] + (1.0 - sg) * chroma
+            else:
+                out[by, bx] = sg * chroma + (1.0 - sg) * d[0]
+    return out
+
+
+def _window_radii(shape: tuple[int, int], p: float, stride: int) -> tuple[int, int, int]:
+    """Block size and the centre / surround half-widths (in blocks) for scale p."""
+    long_side = max(shape)
+    s = max(1, int(round(stride * long_side / 320.0)))
+    side = p * long_side
+    rc = max(0, int(round((side / s - 1.0) / 2.0)))
+    rq = max(rc + 1, int(round((_SQRT2 * side / s - 1.0) / 2.0)))
+    return s, rc, rq
+
+
+def _center_surround_from_channels(theta, phi, lum, sat, p: float, cfg: PerceptionConfig):
+    h, w = lum.shape
+    s, rc, rq = _window_radii((h, w), p, cfg.stride)
+    grid = _center_surround_kernel(
+        theta, phi, lum, sat, cfg.bins, s, rc, rq, cfg.eq5 == "printed"
+    )
+    if s == 1:
+        return grid
+    up = cv2.resize(grid, (grid.shape[1] * s, grid.shape[0] * s), interpolation=cv2.INTER_LINEAR)
+    return np.ascontiguousarray(up[:h, :w])
+
+
+def _global_from_channels(theta, phi, lum, sat):
+    out = np.empty(lum.shape, np.float32)
+    _global_kernel(theta, phi, lum, sat, out)
+    return out
+
+
+def _fuse(m: np.ndarray, d: np.ndarray, cfg: PerceptionConfig) -> np.ndarray:
+    if cfg.scaling == "fixed":
+        mn = np.minimum(m * np.float32(1.0 / 255.0), np.float32(1.0))
+        dn = d * np.float32(0.5)
+    else:
+        mmax = float(m.max())
+        dmax = float(d.max())
+        mn = m * np.float32(1.0 / mmax) if mmax > 0 else np.zeros_like(m)
+        dn = d * np.float32(1.0 / dmax) if dmax > 0 else np.zeros_like(d)
+    # Eq. 6: texture-only saliency (low M, high D) passes D through; elsewhere the
+    # geometric mean asks both cues to agree.
+    final = np.where(mn < dn, dn, np.sqrt(mn * dn)).astype(np.float32)
+    if cfg.smooth:
+        k = max(3, int(round(3 * max(m.shape) / 320.0)) | 1)
+        final = cv2.GaussianBlur(final, (k, k), 0)
+    np.clip(final, 0.0, 1.0, out=final)
+    return final
+
+
+def saliency_from_channels(theta, phi, lum, sat, p: float, cfg: PerceptionConfig):
+    """Saliency map from precomputed siRGB channels; returns (final, M, D).
+
+    Used by :func:`curiosa.extract_objects` so the colour conversion is done once.
+    """
+    m = _global_from_channels(theta, phi, lum, sat)
+    d = _center_surround_from_channels(theta, phi, lum, sat, p, cfg)
+    return _fuse(m, d, cfg), m, d
+
+
+def global_saliency(image: np.ndarray) -> np.ndarray:
+    """Global colour saliency M of Eq. 1–3.
+
+    Each pixel's distance to the image mean in chromaticity (phi, theta) and in
+    intensity l, blended per pixel by ``sigmoid(10 (C_c - 0.5))`` of its saturation.
+
+    Parameters
+    ----------
+    image : (H, W, 3) uint8 ndarray
+        RGB image.
+
+    Returns
+    -------
+    (H, W) float32 ndarray in [0, 255 * sqrt(2)]
+        Unnormalised M (siRGB units).
+    """
+    return _global_from_channels(*sirgb_and_saturation(image))
+
+
+def center_surround(
+    image: np.ndarray, p: float = 0.4, *, config: str | PerceptionConfig = "default", **params
+) -> np.ndarray:
+    """Local centre–surround saliency D of Eq. 4–5.
+
+    For every pixel, the normalised histograms of the square window P (side ``p`` times
+    the long side) and of the ring around it (side sqrt(2) larger, same area) are compared
+    by L1 distance in l, phi and theta; the chromatic and intensity distances are blended
+    by the window's mean saturation.
+
+    Parameters
+    ----------
+    image : (H, W, 3) uint8 ndarray
+        RGB image.
+    p : float in (0, 1]
+        Visual attention scale: window side as a fraction of the image's long side.
+    config : {"default", "thesis"} or PerceptionConfig
+        Parameter set; ``bins``, ``eq5`` and ``stride`` may be overridden by keyword.
+
+    Returns
+    -------
+    (H, W) float32 ndarray in [0, 2]
+    """
+    cfg = resolve_config(config, **params)
+    return _center_surround_from_channels(*sirgb_and_saturation(image), check_p(p), cfg)
+
+
+def saliency_map(
+    image: np.ndarray, p: float = 0.4, *, config: str | PerceptionConfig = "default", **params
+) -> np.ndarray:
+    """Saliency map of thesis §3.3.2: Eq. 3 and Eq. 5 fused by Eq. 6, then smoothed.
+
+    Parameters
+    ----------
+    image : (H, W, 3) uint8 ndarray
+        RGB image (greyscale, RGBA and float images in [0, 1] are converted).
+    p : float in (0, 1], default 0.4
+        Visual attention scale (side of the centre window as a fraction of the long
+        side): larger p favours larger structures.
+    config : {"default", "thesis"} or PerceptionConfig
+        Parameter set (see :mod:`curiosa.config`).
+    **params
+        Overrides of single parameters: ``bins``, ``eq5``, ``scaling``, ``stride``,
+        ``smooth``.
+
+    Returns
+    -------
+    (H, W) float32 ndarray in [0, 1]
+        1 is most salient.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> img = np.full((120, 160, 3), 128, np.uint8)
+    >>> img[40:80, 60:100] = (220, 30, 30)
+    >>> sal = saliency_map(img)
+    >>> bool(sal[60, 80] > sal[5, 5])
+    True
+    """
+    cfg = resolve_config(config, **params)
+    img = as_rgb_image(image)
+    final, _, _ = saliency_from_channels(*sirgb_and_saturation(img), check_p(p), cfg)
+    return final

@@ -1,0 +1,255 @@
+"""Fast segmentation in siRGB (thesis §3.4.1, Appendix A Algorithm 3; spec §3).
+
+One raster pass over the image with the 4-neighbourhood: a pixel joins the region of its
+left or upper neighbour when the hybrid distance (Eq. 8) is below ``delta``, else it
+starts a region; where its two neighbours belong to different regions that are closer
+than ``delta``, the two regions are merged (union–find). Every region keeps its pixel
+count and running mean intensity and chromaticity.
+
+The hybrid distance weighs chromaticity by the chromatic activation alpha (Eq. 7, with
+the spec's cosine correction) of the pair's mean intensity: in dark regions, where the
+chromaticity of a pixel is noise, intensity decides; in well-lit ones chromaticity, which
+shadows and highlights leave unchanged, decides.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from ._validate import as_rgb_image
+from .color import sirgb_and_saturation
+from .config import PerceptionConfig, resolve_config
+from .errors import ParameterError
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def chromatic_activation(x, a, b, c):
+    """alpha(x) of Eq. 7 (corrected): 0 below a, c above b, a cosine ramp between."""
+    if x <= a:
+        return 0.0
+    if x >= b:
+        return c
+    return 0.5 * c - 0.5 * c * math.cos((x - a) * math.pi / (b - a))
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def hybrid_distance(l1, p1, t1, l2, p2, t2, a, b, c):
+    """d_h of Eq. 8–10 between two siRGB colours (all channels in [0, 255])."""
+    al = chromatic_activation((l1 + l2) * (0.5 / 255.0), a, b, c)
+    dp = p1 - p2
+    dt = t1 - t2
+    return (1.0 - al) * abs(l1 - l2) + al * math.sqrt(dp * dp + dt * dt)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _find(parent, i):
+    while parent[i] != i:
+        parent[i] = parent[parent[i]]
+        i = parent[i]
+    return i
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _union(parent, cnt, sl, sp, st, i, j):
+    # Keep the larger region's root so find paths stay short.
+    if cnt[i] < cnt[j]:
+        i, j = j, i
+    parent[j] = i
+    cnt[i] += cnt[j]
+    sl[i] += sl[j]
+    sp[i] += sp[j]
+    st[i] += st[j]
+    return i
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _region_distance(cnt, sl, sp, st, i, j, a, b, c):
+    return hybrid_distance(
+        sl[i] / cnt[i], sp[i] / cnt[i], st[i] / cnt[i],
+        sl[j] / cnt[j], sp[j] / cnt[j], st[j] / cnt[j], a, b, c,
+    )
+
+
+@numba.njit(cache=True, nogil=True)
+def _segment_kernel(theta, phi, lum, delta, a, b, c, region_mode, min_px, labels):
+    h, w = lum.shape
+    n = h * w
+    parent = np.empty(n, np.int32)
+    cnt = np.zeros(n, np.float64)
+    sl = np.zeros(n, np.float64)
+    sp = np.zeros(n, np.float64)
+    st = np.zeros(n, np.float64)
+    nreg = 0
+    for y in range(h):
+        for x in range(w):
+            lv = lum[y, x]
+            pv = phi[y, x]
+            tv = theta[y, x]
+            rl = -1
+            ru = -1
+            if x > 0:
+                rl = _find(parent, labels[y, x - 1])
+            if y > 0:
+                ru = _find(parent, labels[y - 1, x])
+            if rl >= 0 and ru >= 0 and rl != ru:
+                if _region_distance(cnt, sl, sp, st, rl, ru, a, b, c) < delta:
+                    rl = _union(parent, cnt, sl, sp, st, rl, ru)
+                    ru = rl
+            target = -1
+            if rl < 0 and ru < 0:
+                target = -1
+            elif rl >= 0 and ru >= 0 and rl != ru:
+                # Two distinct regions: join the nearer if it is close enough.
+                if region_mode:
+                    dl = hybrid_distance(lv, pv, tv, sl[rl] / cnt[rl], sp[rl] / cnt[rl],
+                                         st[rl] / cnt[rl], a, b, c)
+                    du = hybrid_distance(lv, pv, tv, sl[ru] / cnt[ru], sp[ru] / cnt[ru],
+                                         st[ru] / cnt[ru], a, b, c)
+                else:
+                    dl = hybrid_distance(lv, pv, tv, lum[y, x - 1], phi[y, x - 1],
+                                         theta[y, x - 1], a, b, c)
+                    du = hybrid_distance(lv, pv, tv, lum[y - 1, x], phi[y - 1, x],
+                                         theta[y - 1, x], a, b, c)
+                if dl <= du and dl < delta:
+                    target = rl
+                elif du < dl and du < delta:
+                    target = ru
+            else:
+                r = rl if rl >= 0 else ru
+                if region_mode:
+                    d = hybrid_distance(lv, pv, tv, sl[r] / cnt[r], sp[r] / cnt[r],
+                                        st[r] / cnt[r], a, b, c)
+                else:
+                    d = 1e30
+                    if x > 0:
+                        d = hybrid_distance(lv, pv, tv, lum[y, x - 1], phi[y, x - 1],
+                                            theta[y, x - 1], a, b, c)
+                    if y > 0:
+                        d = min(d, hybrid_distance(lv, pv, tv, lum[y - 1, x], phi[y - 1, x],
+                                                   theta[y - 1, x], a, b, c))
+                if d < delta:
+                    target = r
+            if target < 0:
+                target = nreg
+                parent[target] = target
+                nreg += 1
+            labels[y, x] = target
+            cnt[target] += 1.0
+            sl[target] += lv
+            sp[target] += pv
+            st[target] += tv
+
+    if min_px > 1:
+        _absorb_small_regions(labels, parent, cnt, sl, sp, st, min_px, a, b, c)
+
+    # Flatten to consecutive labels in raster order of first appearance.
+    remap = np.full(nreg, -1, np.int32)
+    nlab = 0
+    for y in range(h):
+        for x in range(w):
+            r = _find(parent, labels[y, x])
+            if remap[r] < 0:
+                remap[r] = nlab
+                nlab += 1
+            labels[y, x] = remap[r]
+    return nlab
+
+
+@numba.njit(cache=True, nogil=True)
+def _absorb_small_regions(labels, parent, cnt, sl, sp, st, min_px, a, b, c):
+    """Merge every region smaller than min_px pixels into its nearest adjacent region."""
+    h, w = labels.shape
+    n = cnt.shape[0]
+    best = np.empty(n, np.int32)
+    bestd = np.empty(n, np.float64)
+    for _ in range(4):
+        best[:] = -1
+        bestd[:] = 1e30
+        for y in range(h):
+            for x in range(w):
+                r = _find(parent, labels[y, x])
+                for k in range(2):
+                    if k == 0:
+                        if x + 1 >= w:
+                            continue
+                        q = _find(parent, labels[y, x + 1])
+                    else:
+                        if y + 1 >= h:
+                            continue
+                        q = _find(parent, labels[y + 1, x])
+                    if q == r:
+                        continue
+                    small_r = cnt[r] < min_px
+                    small_q = cnt[q] < min_px
+                    if not (small_r or small_q):
+                        continue
+                    d = _region_distance(cnt, sl, sp, st, r, q, a, b, c)
+                    if small_r and d < bestd[r]:
+                        bestd[r] = d
+                        best[r] = q
+                    if small_q and d < bestd[q]:
+                        bestd[q] = d
+                        best[q] = r
+        merged = 0
+        for r in range(n):
+            if best[r] >= 0 and parent[r] == r and cnt[r] < min_px:
+                rr = _find(parent, r)
+                qq = _find(parent, best[r])
+                if rr != qq:
+                    _union(parent, cnt, sl, sp, st, rr, qq)
+                    merged += 1
+        if merged == 0:
+            break
+
+
+def segment_channels(theta, phi, lum, cfg: PerceptionConfig) -> np.ndarray:
+    """Algorithm 3 on precomputed siRGB channels; (H, W) int32 labels."""
+    if cfg.a > cfg.b and not (cfg.a == 1.0):
+        raise ParameterError(f"segmentation needs a <= b (got a={cfg.a}, b={cfg.b})")
+    h, w = lum.shape
+    labels = np.empty((h, w), np.int32)
+    min_px = int(cfg.min_size * h * w)
+    _segment_kernel(
+        theta, phi, lum, float(cfg.delta), float(cfg.a), float(cfg.b), float(cfg.c),
+        cfg.compare == "region", min_px, labels,
+    )
+    return labels
+
+
+def segment(
+    image: np.ndarray, *, config: str | PerceptionConfig = "default", **params
+) -> np.ndarray:
+    """Segment an RGB image into regions homogeneous in siRGB (Algorithm 3).
+
+    Parameters
+    ----------
+    image : (H, W, 3) uint8 ndarray
+        RGB image.
+    config : {"default", "thesis"} or PerceptionConfig
+        Parameter set (see :mod:`curiosa.config`).
+    **params
+        Overrides: ``delta`` (threshold on the hybrid distance, 0–255 units), ``a``,
+        ``b``, ``c`` (Eq. 7, in [0, 1], a <= b), ``compare`` (``"pixel"`` as in the
+        thesis or ``"region"``: the pixel is compared with the neighbouring region's
+        running mean), ``min_size`` (fraction of the image below which a region is
+        merged into its nearest neighbour; 0 = off).
+
+    Returns
+    -------
+    (H, W) int32 ndarray
+        Region labels 0 .. n-1, numbered in raster order of first appearance; every
+        region is 4-connected.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> img = np.zeros((20, 20, 3), np.uint8); img[:, 10:] = (200, 40, 40)
+    >>> int(segment(img).max()) + 1
+    2
+    """
+    cfg = resolve_config(config, **params)
+    theta, phi, lum, _ = sirgb_and_saturation(as_rgb_image(image))
+    return segment_channels(theta, phi, lum, cfg)
