@@ -23,28 +23,55 @@ BLACK_THETA = float(math.acos(1.0 / math.sqrt(3.0)) * _ANGLE_SCALE)
 BLACK_PHI = float(math.pi / 4.0 * _ANGLE_SCALE)
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, fastmath=True, inline="always")
+def _atan2_first_quadrant(y, x):
+    """atan2(y, x) for x, y >= 0, polynomial (max error 1e-5 rad), branch-free so the
+    pixel loop vectorises."""
+    mx = max(x, y)
+    mn = min(x, y)
+    z = mn / mx if mx > 0.0 else np.float32(0.0)
+    z2 = z * z
+    a = z * (
+        np.float32(0.99997726)
+        + z2
+        * (
+            np.float32(-0.33262347)
+            + z2
+            * (
+                np.float32(0.19354346)
+                + z2
+                * (
+                    np.float32(-0.11643287)
+                    + z2 * (np.float32(0.05265332) + z2 * np.float32(-0.01172120))
+                )
+            )
+        )
+    )
+    return a if y <= x else np.float32(math.pi / 2.0) - a
+
+
+@numba.njit(cache=True, nogil=True, fastmath=True)
 def _sirgb_kernel(img, theta, phi, lum, sat):
     h, w = img.shape[0], img.shape[1]
+    ascale = np.float32(_ANGLE_SCALE)
+    iscale = np.float32(_INTENSITY_SCALE)
+    bt = np.float32(BLACK_THETA)
+    bp = np.float32(BLACK_PHI)
     for y in range(h):
         for x in range(w):
             r = np.float32(img[y, x, 0])
             g = np.float32(img[y, x, 1])
             b = np.float32(img[y, x, 2])
+            rg = math.sqrt(r * r + g * g)
             n = math.sqrt(r * r + g * g + b * b)
-            if n > 0.0:
-                c = b / n
-                if c > 1.0:
-                    c = 1.0
-                theta[y, x] = math.acos(c) * _ANGLE_SCALE
-                phi[y, x] = math.atan2(g, r) * _ANGLE_SCALE
-            else:
-                theta[y, x] = BLACK_THETA
-                phi[y, x] = BLACK_PHI
-            lum[y, x] = n * _INTENSITY_SCALE
-            mx = max(r, max(g, b))
-            mn = min(r, min(g, b))
-            sat[y, x] = (mx - mn) / 255.0
+            black = n == 0.0
+            # theta = arccos(B / |RGB|) = atan2(|RG|, B); phi = atan2(G, R).
+            t = _atan2_first_quadrant(rg, b) * ascale
+            p = _atan2_first_quadrant(g, r) * ascale
+            theta[y, x] = bt if black else min(t, np.float32(255.0))
+            phi[y, x] = bp if black else min(p, np.float32(255.0))
+            lum[y, x] = n * iscale
+            sat[y, x] = (max(r, max(g, b)) - min(r, min(g, b))) * np.float32(1.0 / 255.0)
 
 
 def sirgb_and_saturation(

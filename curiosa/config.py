@@ -3,17 +3,21 @@
 ``thesis``
     The algorithms as the thesis prints them, with the spec's corrections: segmentation
     compares a pixel with its neighbouring *pixel* (Algorithm 3), Eq. 5 as the spec
-    decides it, both maps scaled to [0, 1] by their largest possible value before Eq. 6,
-    extraction with t_S = 50 % of the maximal saliency and t_var = 20 (0–255 scale), and
-    the centre–surround feature evaluated at every pixel.
+    decides it, extraction with t_S = 50 % of the maximal saliency and t_var = 20
+    (0–255 scale), and the centre–surround feature evaluated at every pixel. M and D
+    are brought to [0, 1] by their maximum over the image (dividing by the largest
+    *possible* value instead, ``scaling="fixed"``, leaves M far below t_S: F = 0.10
+    against 0.14 on 100 ECSSD images).
 ``default``
     Measured changes that make curiosa better on real data (see ``bench/results`` and
-    the README): a pixel is compared with the running mean of the neighbouring *region*
-    (no chaining through gradual changes), tiny regions are folded into their nearest
-    neighbour, both maps are stretched to [0, 1] per image, a segment is salient when its
-    mean saliency exceeds a multiple of the map's mean (the field's adaptive threshold),
-    and the smooth centre–surround feature is evaluated on a coarse grid and
-    interpolated.
+    the README; thesis-F on every 10th ECSSD image 0.14 -> 0.58): the global contrast
+    is taken against the colour of the image's border (a background estimate) rather
+    than the image mean; a centred Gaussian prior multiplies the map; segments lying
+    mostly in the border frame are background; a pixel is compared with the running
+    mean of the neighbouring *region* (no chaining through gradual changes); tiny
+    regions are folded into their nearest neighbour; a segment is salient when its mean
+    saliency exceeds a multiple of the map's mean (the field's adaptive threshold); the
+    smooth centre–surround feature is evaluated on a coarse grid and interpolated.
 
 Functions take ``config="default"`` (or ``"thesis"``, or a :class:`PerceptionConfig`) and
 keyword overrides of single parameters.
@@ -48,6 +52,12 @@ class PerceptionConfig:
         pixel.
     smooth : bool
         Apply the final Gaussian (3x3 at 320x240, scaled with the image).
+    contrast : {"mean", "border"}
+        Reference colour of the global contrast M: the image mean (Eq. 1–2) or the mean
+        colour of the image's border frame (a background estimate).
+    center_prior : float
+        Sigma (fraction of each side) of a centred Gaussian multiplied into the final
+        map; 0 = off. Photographs and a robot's gaze both tend to centre what matters.
     delta, a, b, c : float
         Segmentation threshold (0–255 units of the hybrid distance) and the chromatic
         activation parameters of Eq. 7 (a <= b, all in [0, 1]).
@@ -67,6 +77,9 @@ class PerceptionConfig:
         Saliency-variance threshold on the 0–255 scale (Eq. 11); 0 disables it.
     min_area : float
         Smallest object, as a fraction of the image area.
+    border_cut : float
+        A segment with more than this fraction of its pixels in the image's border
+        frame (5 % of the short side) is background; 1 = off.
     """
 
     bins: int = 16
@@ -74,16 +87,19 @@ class PerceptionConfig:
     scaling: str = "max"
     stride: int = 4
     smooth: bool = True
-    delta: float = 20.0
+    contrast: str = "border"
+    center_prior: float = 0.25
+    delta: float = 15.0
     a: float = 0.1
     b: float = 0.4
     c: float = 0.8
     compare: str = "region"
-    min_size: float = 0.0005
+    min_size: float = 0.001
     threshold: str = "adaptive"
-    t_s: float = 1.5
+    t_s: float = 1.4
     t_var: float = 0.0
     min_area: float = 0.01
+    border_cut: float = 0.3
 
     def __post_init__(self) -> None:
         checks = {
@@ -101,6 +117,9 @@ class PerceptionConfig:
             "t_s": self.t_s >= 0,
             "t_var": self.t_var >= 0,
             "min_area": 0.0 <= self.min_area < 1.0,
+            "contrast": self.contrast in ("mean", "border"),
+            "center_prior": self.center_prior >= 0,
+            "border_cut": 0.0 < self.border_cut <= 1.0,
         }
         bad = [k for k, ok in checks.items() if not ok]
         if bad:
@@ -111,9 +130,11 @@ class PerceptionConfig:
 THESIS = PerceptionConfig(
     bins=16,
     eq5="spec",
-    scaling="fixed",
+    scaling="max",
     stride=1,
     smooth=True,
+    contrast="mean",
+    center_prior=0.0,
     delta=20.0,
     a=0.1,
     b=0.4,
@@ -124,13 +145,16 @@ THESIS = PerceptionConfig(
     t_s=0.5,
     t_var=20.0,
     min_area=0.01,
+    border_cut=1.0,
 )
 DEFAULT = PerceptionConfig()
 CONFIGS: dict[str, PerceptionConfig] = {"thesis": THESIS, "default": DEFAULT}
 _FIELDS = {f.name for f in fields(PerceptionConfig)}
 
 
-def resolve_config(config: str | PerceptionConfig = "default", **overrides: Any) -> PerceptionConfig:
+def resolve_config(
+    config: str | PerceptionConfig = "default", **overrides: Any
+) -> PerceptionConfig:
     """Return the named (or given) configuration with ``overrides`` applied.
 
     Raises ParameterError for an unknown configuration name or parameter.
@@ -140,13 +164,9 @@ def resolve_config(config: str | PerceptionConfig = "default", **overrides: Any)
     elif isinstance(config, str) and config in CONFIGS:
         base = CONFIGS[config]
     else:
-        raise ParameterError(
-            f"unknown configuration {config!r}; choose one of {sorted(CONFIGS)}"
-        )
+        raise ParameterError(f"unknown configuration {config!r}; choose one of {sorted(CONFIGS)}")
     unknown = set(overrides) - _FIELDS
     if unknown:
-        raise ParameterError(
-            f"unknown parameter(s) {sorted(unknown)}; known: {sorted(_FIELDS)}"
-        )
+        raise ParameterError(f"unknown parameter(s) {sorted(unknown)}; known: {sorted(_FIELDS)}")
     clean = {k: v for k, v in overrides.items() if v is not None}
     return replace(base, **clean) if clean else base

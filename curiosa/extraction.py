@@ -20,6 +20,9 @@ from .config import PerceptionConfig, resolve_config
 from .saliency import saliency_from_channels
 from .segmentation import segment_channels
 
+# A map whose maximum stays below this (on [0, 1]) holds only noise.
+_NOTHING_STANDS_OUT = 0.05
+
 
 @dataclass
 class Fragment:
@@ -141,7 +144,25 @@ def select_segments(labels: np.ndarray, sal: np.ndarray, cfg: PerceptionConfig) 
         keep = mean > cfg.t_s * float(sal.mean())
     if cfg.t_var > 0:
         keep &= var * (255.0**2) > cfg.t_var
+    if cfg.border_cut < 1.0:
+        keep &= _border_fraction(labels, nlab) <= cfg.border_cut
     return keep
+
+
+def _border_fraction(labels: np.ndarray, nlab: int) -> np.ndarray:
+    """Fraction of each segment's pixels inside the image's border frame."""
+    from .saliency import border_band
+
+    h, w = labels.shape
+    b = border_band((h, w))
+    total = np.bincount(labels.ravel(), minlength=nlab).astype(np.float64)
+    edge = (
+        np.bincount(labels[:b].ravel(), minlength=nlab)
+        + np.bincount(labels[h - b :].ravel(), minlength=nlab)
+        + np.bincount(labels[b : h - b, :b].ravel(), minlength=nlab)
+        + np.bincount(labels[b : h - b, w - b :].ravel(), minlength=nlab)
+    )
+    return edge / np.maximum(total, 1.0)
 
 
 def _fragments_from_selection(image, labels, sal, keep, cfg) -> tuple[list[Fragment], np.ndarray]:
@@ -197,7 +218,7 @@ def extract(
     p = check_p(p)
     sal, m, d = saliency_from_channels(theta, phi, lum, sat, p, cfg)
     labels = segment_channels(theta, phi, lum, cfg)
-    if min(img.shape[:2]) <= MIN_SIDE or float(sal.max()) <= 0.0:
+    if min(img.shape[:2]) <= MIN_SIDE or float(sal.max()) < _NOTHING_STANDS_OUT:
         # Too small to hold an object of 1 % area with surround, or nothing stands out.
         return Extraction([], sal, labels, np.zeros(labels.shape, bool), m, d, p)
     keep = select_segments(labels, sal, cfg)

@@ -24,7 +24,9 @@ class ImageRecord:
     ms: float
 
 
-def write_extraction(out_dir: Path, stem: str, source: str, ex: Extraction, ms: float) -> ImageRecord:
+def write_extraction(
+    out_dir: Path, stem: str, source: str, ex: Extraction, ms: float
+) -> ImageRecord:
     """Write the files of one image's extraction under ``out_dir``; return its record."""
     out_dir.mkdir(parents=True, exist_ok=True)
     image = ex.fragments[0].image if ex.fragments else None
@@ -57,16 +59,21 @@ def write_overlay_for_empty(out_dir: Path, stem: str, image) -> None:
     save_png(out_dir / f"{stem}_overlay.png", image)
 
 
-def write_index(out_dir: Path, records: list[ImageRecord], title: str = "curiosa extraction") -> Path:
+def write_index(
+    out_dir: Path, records: list[ImageRecord], title: str = "curiosa extraction"
+) -> Path:
     """An HTML page with, per image, overlay, saliency map, segmentation and fragments."""
     rows = []
     for r in records:
         info = json.loads((out_dir / f"{r.stem}.json").read_text())
-        frags = "".join(
-            f'<img class="frag" src="{html.escape(f["file"])}" title="#{f["id"]}: '
-            f'area {f["area"]}, saliency {f["mean_saliency"]}">'
-            for f in info["fragments"]
-        ) or "<em>no salient object</em>"
+        frags = (
+            "".join(
+                f'<img class="frag" src="{html.escape(f["file"])}" title="#{f["id"]}: '
+                f'area {f["area"]}, saliency {f["mean_saliency"]}">'
+                for f in info["fragments"]
+            )
+            or "<em>no salient object</em>"
+        )
         rows.append(
             f"<tr><td><b>{html.escape(Path(r.source).name)}</b><br>{r.n_fragments} object(s)"
             f"<br>{r.n_segments} segments<br>p = {r.p:.2f}<br>{r.ms:.1f} ms</td>"
@@ -90,7 +97,7 @@ Columns: objects outlined and numbered, saliency map (Eq. 6), segmentation
 (Algorithm 3, false colour), the fragments cut out.</p>
 <table><tr><th>image</th><th>objects</th><th>saliency</th><th>segments</th>
 <th>fragments</th></tr>
-{''.join(rows)}
+{"".join(rows)}
 </table></body></html>
 """
     path = out_dir / "index.html"

@@ -16,8 +16,11 @@ import numpy as np
 from ._validate import as_rgb_image, check_p
 from .color import sirgb_and_saturation
 from .config import PerceptionConfig, resolve_config
+from .errors import ParameterError
 
 _SQRT2 = math.sqrt(2.0)
+_M_FLOOR = 1.0
+_D_FLOOR = 0.02
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -26,20 +29,30 @@ def _sigmoid(c):
 
 
 @numba.njit(cache=True, nogil=True)
-def _global_kernel(theta, phi, lum, sat, out):
+def _reference_colour(theta, phi, lum, band):
+    """Mean (theta, phi, l) over the whole image (band = 0) or over the frame of
+    ``band`` pixels along its border."""
     h, w = lum.shape
-    n = h * w
     st = 0.0
     sp = 0.0
     sl = 0.0
+    n = 0
     for y in range(h):
+        inner_row = band <= y < h - band
         for x in range(w):
+            if band > 0 and inner_row and band <= x < w - band:
+                continue
             st += theta[y, x]
             sp += phi[y, x]
             sl += lum[y, x]
-    mt = st / n
-    mp = sp / n
-    ml = sl / n
+            n += 1
+    return st / n, sp / n, sl / n
+
+
+@numba.njit(cache=True, nogil=True)
+def _global_kernel(theta, phi, lum, sat, band, out):
+    h, w = lum.shape
+    mt, mp, ml = _reference_colour(theta, phi, lum, band)
     for y in range(h):
         for x in range(w):
             dt = mt - theta[y, x]
@@ -108,18 +121,20 @@ def _center_surround_kernel(theta, phi, lum, sat, bins, s, rc, rq, printed_eq5):
                 acc = 0.0
                 for i in range(bins):
                     hc = (
-                        ih[cy1, cx1, ch, i] - ih[cy0, cx1, ch, i]
-                        - ih[cy1, cx0, ch, i] + ih[cy0, cx0, ch, i]
+                        ih[cy1, cx1, ch, i]
+                        - ih[cy0, cx1, ch, i]
+                        - ih[cy1, cx0, ch, i]
+                        + ih[cy0, cx0, ch, i]
                     )
                     hq = (
-                        ih[qy1, qx1, ch, i] - ih[qy0, qx1, ch, i]
-                        - ih[qy1, qx0, ch, i] + ih[qy0, qx0, ch, i]
+                        ih[qy1, qx1, ch, i]
+                        - ih[qy0, qx1, ch, i]
+                        - ih[qy1, qx0, ch, i]
+                        + ih[qy0, qx0, ch, i]
                     )
                     acc += abs(hc * inv_c - (hq - hc) * inv_r)
                 d[ch] = acc
-            msat = (
-                isat[cy1, cx1] - isat[cy0, cx1] - isat[cy1, cx0] + isat[cy0, cx0]
-            ) * inv_c
+            msat = (isat[cy1, cx1] - isat[cy0, cx1] - isat[cy1, cx0] + isat[cy0, cx0]) * inv_c
             sg = _sigmoid(10.0 * (msat - 0.5))
             chroma = max(d[1], d[2])
             if printed_eq5:
@@ -142,19 +157,32 @@ def _window_radii(shape: tuple[int, int], p: float, stride: int) -> tuple[int, i
 def _center_surround_from_channels(theta, phi, lum, sat, p: float, cfg: PerceptionConfig):
     h, w = lum.shape
     s, rc, rq = _window_radii((h, w), p, cfg.stride)
-    grid = _center_surround_kernel(
-        theta, phi, lum, sat, cfg.bins, s, rc, rq, cfg.eq5 == "printed"
-    )
+    grid = _center_surround_kernel(theta, phi, lum, sat, cfg.bins, s, rc, rq, cfg.eq5 == "printed")
     if s == 1:
         return grid
     up = cv2.resize(grid, (grid.shape[1] * s, grid.shape[0] * s), interpolation=cv2.INTER_LINEAR)
     return np.ascontiguousarray(up[:h, :w])
 
 
-def _global_from_channels(theta, phi, lum, sat):
+def border_band(shape: tuple[int, int]) -> int:
+    """Width in pixels of the image frame taken as background (5 % of the short side)."""
+    return max(1, int(round(0.05 * min(shape))))
+
+
+def _global_from_channels(theta, phi, lum, sat, contrast: str = "mean"):
     out = np.empty(lum.shape, np.float32)
-    _global_kernel(theta, phi, lum, sat, out)
+    band = border_band(lum.shape) if contrast == "border" else 0
+    _global_kernel(theta, phi, lum, sat, band, out)
     return out
+
+
+def center_prior(shape: tuple[int, int], sigma: float) -> np.ndarray:
+    """Separable Gaussian centred on the image, sigma as a fraction of each side; (H, W)
+    float32 with 1 at the centre."""
+    h, w = shape
+    gy = np.exp(-0.5 * ((np.arange(h) - (h - 1) / 2.0) / (sigma * h)) ** 2)
+    gx = np.exp(-0.5 * ((np.arange(w) - (w - 1) / 2.0) / (sigma * w)) ** 2)
+    return np.outer(gy, gx).astype(np.float32)
 
 
 def _fuse(m: np.ndarray, d: np.ndarray, cfg: PerceptionConfig) -> np.ndarray:
@@ -162,13 +190,16 @@ def _fuse(m: np.ndarray, d: np.ndarray, cfg: PerceptionConfig) -> np.ndarray:
         mn = np.minimum(m * np.float32(1.0 / 255.0), np.float32(1.0))
         dn = d * np.float32(0.5)
     else:
-        mmax = float(m.max())
-        dmax = float(d.max())
-        mn = m * np.float32(1.0 / mmax) if mmax > 0 else np.zeros_like(m)
-        dn = d * np.float32(1.0 / dmax) if dmax > 0 else np.zeros_like(d)
+        # Stretch each map by its maximum, but never by less than a noise floor (one grey
+        # level for M, a 2 % histogram difference for D): a flat image stays flat
+        # instead of having its rounding noise stretched to 1.
+        mn = m * np.float32(1.0 / max(float(m.max()), _M_FLOOR))
+        dn = d * np.float32(1.0 / max(float(d.max()), _D_FLOOR))
     # Eq. 6: texture-only saliency (low M, high D) passes D through; elsewhere the
     # geometric mean asks both cues to agree.
     final = np.where(mn < dn, dn, np.sqrt(mn * dn)).astype(np.float32)
+    if cfg.center_prior > 0:
+        final *= center_prior(final.shape, cfg.center_prior)
     if cfg.smooth:
         k = max(3, int(round(3 * max(m.shape) / 320.0)) | 1)
         final = cv2.GaussianBlur(final, (k, k), 0)
@@ -181,28 +212,33 @@ def saliency_from_channels(theta, phi, lum, sat, p: float, cfg: PerceptionConfig
 
     Used by :func:`curiosa.extract_objects` so the colour conversion is done once.
     """
-    m = _global_from_channels(theta, phi, lum, sat)
+    m = _global_from_channels(theta, phi, lum, sat, cfg.contrast)
     d = _center_surround_from_channels(theta, phi, lum, sat, p, cfg)
     return _fuse(m, d, cfg), m, d
 
 
-def global_saliency(image: np.ndarray) -> np.ndarray:
+def global_saliency(image: np.ndarray, contrast: str = "mean") -> np.ndarray:
     """Global colour saliency M of Eq. 1–3.
 
-    Each pixel's distance to the image mean in chromaticity (phi, theta) and in
+    Each pixel's distance to a reference colour in chromaticity (phi, theta) and in
     intensity l, blended per pixel by ``sigmoid(10 (C_c - 0.5))`` of its saturation.
 
     Parameters
     ----------
     image : (H, W, 3) uint8 ndarray
         RGB image.
+    contrast : {"mean", "border"}
+        Reference colour: the image mean (Eq. 1–2) or the mean of the image's border
+        frame (5 % of the short side), an estimate of the background.
 
     Returns
     -------
     (H, W) float32 ndarray in [0, 255 * sqrt(2)]
         Unnormalised M (siRGB units).
     """
-    return _global_from_channels(*sirgb_and_saturation(image))
+    if contrast not in ("mean", "border"):
+        raise ParameterError(f"contrast must be 'mean' or 'border', got {contrast!r}")
+    return _global_from_channels(*sirgb_and_saturation(image), contrast)
 
 
 def center_surround(
@@ -248,7 +284,7 @@ def saliency_map(
         Parameter set (see :mod:`curiosa.config`).
     **params
         Overrides of single parameters: ``bins``, ``eq5``, ``scaling``, ``stride``,
-        ``smooth``.
+        ``smooth``, ``contrast``, ``center_prior``.
 
     Returns
     -------

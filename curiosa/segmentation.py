@@ -68,8 +68,15 @@ def _union(parent, cnt, sl, sp, st, i, j):
 @numba.njit(cache=True, nogil=True, inline="always")
 def _region_distance(cnt, sl, sp, st, i, j, a, b, c):
     return hybrid_distance(
-        sl[i] / cnt[i], sp[i] / cnt[i], st[i] / cnt[i],
-        sl[j] / cnt[j], sp[j] / cnt[j], st[j] / cnt[j], a, b, c,
+        sl[i] / cnt[i],
+        sp[i] / cnt[i],
+        st[i] / cnt[i],
+        sl[j] / cnt[j],
+        sp[j] / cnt[j],
+        st[j] / cnt[j],
+        a,
+        b,
+        c,
     )
 
 
@@ -104,15 +111,19 @@ def _segment_kernel(theta, phi, lum, delta, a, b, c, region_mode, min_px, labels
             elif rl >= 0 and ru >= 0 and rl != ru:
                 # Two distinct regions: join the nearer if it is close enough.
                 if region_mode:
-                    dl = hybrid_distance(lv, pv, tv, sl[rl] / cnt[rl], sp[rl] / cnt[rl],
-                                         st[rl] / cnt[rl], a, b, c)
-                    du = hybrid_distance(lv, pv, tv, sl[ru] / cnt[ru], sp[ru] / cnt[ru],
-                                         st[ru] / cnt[ru], a, b, c)
+                    dl = hybrid_distance(
+                        lv, pv, tv, sl[rl] / cnt[rl], sp[rl] / cnt[rl], st[rl] / cnt[rl], a, b, c
+                    )
+                    du = hybrid_distance(
+                        lv, pv, tv, sl[ru] / cnt[ru], sp[ru] / cnt[ru], st[ru] / cnt[ru], a, b, c
+                    )
                 else:
-                    dl = hybrid_distance(lv, pv, tv, lum[y, x - 1], phi[y, x - 1],
-                                         theta[y, x - 1], a, b, c)
-                    du = hybrid_distance(lv, pv, tv, lum[y - 1, x], phi[y - 1, x],
-                                         theta[y - 1, x], a, b, c)
+                    dl = hybrid_distance(
+                        lv, pv, tv, lum[y, x - 1], phi[y, x - 1], theta[y, x - 1], a, b, c
+                    )
+                    du = hybrid_distance(
+                        lv, pv, tv, lum[y - 1, x], phi[y - 1, x], theta[y - 1, x], a, b, c
+                    )
                 if dl <= du and dl < delta:
                     target = rl
                 elif du < dl and du < delta:
@@ -120,16 +131,22 @@ def _segment_kernel(theta, phi, lum, delta, a, b, c, region_mode, min_px, labels
             else:
                 r = rl if rl >= 0 else ru
                 if region_mode:
-                    d = hybrid_distance(lv, pv, tv, sl[r] / cnt[r], sp[r] / cnt[r],
-                                        st[r] / cnt[r], a, b, c)
+                    d = hybrid_distance(
+                        lv, pv, tv, sl[r] / cnt[r], sp[r] / cnt[r], st[r] / cnt[r], a, b, c
+                    )
                 else:
                     d = 1e30
                     if x > 0:
-                        d = hybrid_distance(lv, pv, tv, lum[y, x - 1], phi[y, x - 1],
-                                            theta[y, x - 1], a, b, c)
+                        d = hybrid_distance(
+                            lv, pv, tv, lum[y, x - 1], phi[y, x - 1], theta[y, x - 1], a, b, c
+                        )
                     if y > 0:
-                        d = min(d, hybrid_distance(lv, pv, tv, lum[y - 1, x], phi[y - 1, x],
-                                                   theta[y - 1, x], a, b, c))
+                        d = min(
+                            d,
+                            hybrid_distance(
+                                lv, pv, tv, lum[y - 1, x], phi[y - 1, x], theta[y - 1, x], a, b, c
+                            ),
+                        )
                 if d < delta:
                     target = r
             if target < 0:
@@ -143,7 +160,7 @@ def _segment_kernel(theta, phi, lum, delta, a, b, c, region_mode, min_px, labels
             st[target] += tv
 
     if min_px > 1:
-        _absorb_small_regions(labels, parent, cnt, sl, sp, st, min_px, a, b, c)
+        _absorb_small_regions(labels, parent, cnt, sl, sp, st, nreg, min_px, a, b, c)
 
     # Flatten to consecutive labels in raster order of first appearance.
     remap = np.full(nreg, -1, np.int32)
@@ -159,30 +176,38 @@ def _segment_kernel(theta, phi, lum, delta, a, b, c, region_mode, min_px, labels
 
 
 @numba.njit(cache=True, nogil=True)
-def _absorb_small_regions(labels, parent, cnt, sl, sp, st, min_px, a, b, c):
+def _absorb_small_regions(labels, parent, cnt, sl, sp, st, nreg, min_px, a, b, c):
     """Merge every region smaller than min_px pixels into its nearest adjacent region."""
     h, w = labels.shape
-    n = cnt.shape[0]
-    best = np.empty(n, np.int32)
-    bestd = np.empty(n, np.float64)
+    root_of = np.empty(nreg, np.int32)
+    best = np.empty(nreg, np.int32)
+    bestd = np.empty(nreg, np.float64)
     for _ in range(4):
+        n_small = 0
+        for i in range(nreg):
+            r = _find(parent, i)
+            root_of[i] = r
+            if r == i and cnt[i] < min_px:
+                n_small += 1
+        if n_small == 0:
+            break
         best[:] = -1
         bestd[:] = 1e30
         for y in range(h):
             for x in range(w):
-                r = _find(parent, labels[y, x])
+                r = root_of[labels[y, x]]
+                small_r = cnt[r] < min_px
                 for k in range(2):
                     if k == 0:
                         if x + 1 >= w:
                             continue
-                        q = _find(parent, labels[y, x + 1])
+                        q = root_of[labels[y, x + 1]]
                     else:
                         if y + 1 >= h:
                             continue
-                        q = _find(parent, labels[y + 1, x])
+                        q = root_of[labels[y + 1, x]]
                     if q == r:
                         continue
-                    small_r = cnt[r] < min_px
                     small_q = cnt[q] < min_px
                     if not (small_r or small_q):
                         continue
@@ -194,8 +219,8 @@ def _absorb_small_regions(labels, parent, cnt, sl, sp, st, min_px, a, b, c):
                         bestd[q] = d
                         best[q] = r
         merged = 0
-        for r in range(n):
-            if best[r] >= 0 and parent[r] == r and cnt[r] < min_px:
+        for r in range(nreg):
+            if best[r] >= 0 and root_of[r] == r and cnt[r] < min_px:
                 rr = _find(parent, r)
                 qq = _find(parent, best[r])
                 if rr != qq:
@@ -213,8 +238,16 @@ def segment_channels(theta, phi, lum, cfg: PerceptionConfig) -> np.ndarray:
     labels = np.empty((h, w), np.int32)
     min_px = int(cfg.min_size * h * w)
     _segment_kernel(
-        theta, phi, lum, float(cfg.delta), float(cfg.a), float(cfg.b), float(cfg.c),
-        cfg.compare == "region", min_px, labels,
+        theta,
+        phi,
+        lum,
+        float(cfg.delta),
+        float(cfg.a),
+        float(cfg.b),
+        float(cfg.c),
+        cfg.compare == "region",
+        min_px,
+        labels,
     )
     return labels
 

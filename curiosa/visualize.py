@@ -40,10 +40,19 @@ def overlay_fragments(image: np.ndarray, fragments: list[Fragment]) -> np.ndarra
         cv2.drawContours(out, contours, -1, _OUTLINE, thick)
         x, y, w, h = f.bbox
         org = (x + 2, y + int(14 * scale))
-        cv2.putText(out, str(i), org, cv2.FONT_HERSHEY_SIMPLEX, 0.5 * scale, (0, 0, 0),
-                    thick + 2, cv2.LINE_AA)
-        cv2.putText(out, str(i), org, cv2.FONT_HERSHEY_SIMPLEX, 0.5 * scale, _OUTLINE,
-                    thick, cv2.LINE_AA)
+        cv2.putText(
+            out,
+            str(i),
+            org,
+            cv2.FONT_HERSHEY_SIMPLEX,
+            0.5 * scale,
+            (0, 0, 0),
+            thick + 2,
+            cv2.LINE_AA,
+        )
+        cv2.putText(
+            out, str(i), org, cv2.FONT_HERSHEY_SIMPLEX, 0.5 * scale, _OUTLINE, thick, cv2.LINE_AA
+        )
     return out
 
 
