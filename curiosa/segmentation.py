@@ -44,6 +44,27 @@ def hybrid_distance(l1, p1, t1, l2, p2, t2, a, b, c):
     return (1.0 - al) * abs(l1 - l2) + al * math.sqrt(dp * dp + dt * dt)
 
 
+_ALPHA_STEPS = 1024
+
+
+@numba.njit(cache=True, nogil=True)
+def _alpha_table(a, b, c):
+    """alpha(x) sampled at x = i / _ALPHA_STEPS (the pixel loop looks it up, no cos)."""
+    t = np.empty(_ALPHA_STEPS + 1, np.float32)
+    for i in range(_ALPHA_STEPS + 1):
+        t[i] = chromatic_activation(i / _ALPHA_STEPS, a, b, c)
+    return t
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _dist(l1, p1, t1, l2, p2, t2, lut):
+    # x = (l1 + l2) / 2 / 255 in [0, 1] -> table index.
+    al = lut[int((l1 + l2) * (_ALPHA_STEPS / 510.0) + 0.5)]
+    dp = p1 - p2
+    dt = t1 - t2
+    return (1.0 - al) * abs(l1 - l2) + al * math.sqrt(dp * dp + dt * dt)
+
+
 @numba.njit(cache=True, nogil=True, inline="always")
 def _find(parent, i):
     while parent[i] != i:
@@ -53,42 +74,41 @@ def _find(parent, i):
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _union(parent, cnt, sl, sp, st, i, j):
-    # Keep the larger region's root so find paths stay short.
+def _union(parent, cnt, ml, mp, mt, i, j):
+    # Keep the larger region's root so find paths stay short; means are count-weighted.
     if cnt[i] < cnt[j]:
         i, j = j, i
     parent[j] = i
-    cnt[i] += cnt[j]
-    sl[i] += sl[j]
-    sp[i] += sp[j]
-    st[i] += st[j]
+    n = cnt[i] + cnt[j]
+    wi = cnt[i] / n
+    wj = cnt[j] / n
+    ml[i] = wi * ml[i] + wj * ml[j]
+    mp[i] = wi * mp[i] + wj * mp[j]
+    mt[i] = wi * mt[i] + wj * mt[j]
+    cnt[i] = n
     return i
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _region_distance(cnt, sl, sp, st, i, j, a, b, c):
-    return hybrid_distance(
-        sl[i] / cnt[i],
-        sp[i] / cnt[i],
-        st[i] / cnt[i],
-        sl[j] / cnt[j],
-        sp[j] / cnt[j],
-        st[j] / cnt[j],
-        a,
-        b,
-        c,
-    )
+def _add_pixel(cnt, ml, mp, mt, r, lv, pv, tv):
+    n = cnt[r] + 1.0
+    cnt[r] = n
+    inv = 1.0 / n
+    ml[r] += (lv - ml[r]) * inv
+    mp[r] += (pv - mp[r]) * inv
+    mt[r] += (tv - mt[r]) * inv
 
 
 @numba.njit(cache=True, nogil=True)
 def _segment_kernel(theta, phi, lum, delta, a, b, c, region_mode, min_px, labels):
     h, w = lum.shape
     n = h * w
+    lut = _alpha_table(a, b, c)
     parent = np.empty(n, np.int32)
     cnt = np.zeros(n, np.float64)
-    sl = np.zeros(n, np.float64)
-    sp = np.zeros(n, np.float64)
-    st = np.zeros(n, np.float64)
+    ml = np.zeros(n, np.float64)
+    mp = np.zeros(n, np.float64)
+    mt = np.zeros(n, np.float64)
     nreg = 0
     for y in range(h):
         for x in range(w):
@@ -102,50 +122,35 @@ def _segment_kernel(theta, phi, lum, delta, a, b, c, region_mode, min_px, labels
             if y > 0:
                 ru = _find(parent, labels[y - 1, x])
             if rl >= 0 and ru >= 0 and rl != ru:
-                if _region_distance(cnt, sl, sp, st, rl, ru, a, b, c) < delta:
-                    rl = _union(parent, cnt, sl, sp, st, rl, ru)
+                # Algorithm 3's merge: the two neighbouring regions are alike.
+                if _dist(ml[rl], mp[rl], mt[rl], ml[ru], mp[ru], mt[ru], lut) < delta:
+                    rl = _union(parent, cnt, ml, mp, mt, rl, ru)
                     ru = rl
             target = -1
-            if rl < 0 and ru < 0:
-                target = -1
-            elif rl >= 0 and ru >= 0 and rl != ru:
+            if rl >= 0 and ru >= 0 and rl != ru:
                 # Two distinct regions: join the nearer if it is close enough.
                 if region_mode:
-                    dl = hybrid_distance(
-                        lv, pv, tv, sl[rl] / cnt[rl], sp[rl] / cnt[rl], st[rl] / cnt[rl], a, b, c
-                    )
-                    du = hybrid_distance(
-                        lv, pv, tv, sl[ru] / cnt[ru], sp[ru] / cnt[ru], st[ru] / cnt[ru], a, b, c
-                    )
+                    dl = _dist(lv, pv, tv, ml[rl], mp[rl], mt[rl], lut)
+                    du = _dist(lv, pv, tv, ml[ru], mp[ru], mt[ru], lut)
                 else:
-                    dl = hybrid_distance(
-                        lv, pv, tv, lum[y, x - 1], phi[y, x - 1], theta[y, x - 1], a, b, c
-                    )
-                    du = hybrid_distance(
-                        lv, pv, tv, lum[y - 1, x], phi[y - 1, x], theta[y - 1, x], a, b, c
-                    )
+                    dl = _dist(lv, pv, tv, lum[y, x - 1], phi[y, x - 1], theta[y, x - 1], lut)
+                    du = _dist(lv, pv, tv, lum[y - 1, x], phi[y - 1, x], theta[y - 1, x], lut)
                 if dl <= du and dl < delta:
                     target = rl
                 elif du < dl and du < delta:
                     target = ru
-            else:
+            elif rl >= 0 or ru >= 0:
                 r = rl if rl >= 0 else ru
                 if region_mode:
-                    d = hybrid_distance(
-                        lv, pv, tv, sl[r] / cnt[r], sp[r] / cnt[r], st[r] / cnt[r], a, b, c
-                    )
+                    d = _dist(lv, pv, tv, ml[r], mp[r], mt[r], lut)
                 else:
                     d = 1e30
                     if x > 0:
-                        d = hybrid_distance(
-                            lv, pv, tv, lum[y, x - 1], phi[y, x - 1], theta[y, x - 1], a, b, c
-                        )
+                        d = _dist(lv, pv, tv, lum[y, x - 1], phi[y, x - 1], theta[y, x - 1], lut)
                     if y > 0:
                         d = min(
                             d,
-                            hybrid_distance(
-                                lv, pv, tv, lum[y - 1, x], phi[y - 1, x], theta[y - 1, x], a, b, c
-                            ),
+                            _dist(lv, pv, tv, lum[y - 1, x], phi[y - 1, x], theta[y - 1, x], lut),
                         )
                 if d < delta:
                     target = r
@@ -154,20 +159,19 @@ def _segment_kernel(theta, phi, lum, delta, a, b, c, region_mode, min_px, labels
                 parent[target] = target
                 nreg += 1
             labels[y, x] = target
-            cnt[target] += 1.0
-            sl[target] += lv
-            sp[target] += pv
-            st[target] += tv
+            _add_pixel(cnt, ml, mp, mt, target, lv, pv, tv)
 
     if min_px > 1:
-        _absorb_small_regions(labels, parent, cnt, sl, sp, st, nreg, min_px, a, b, c)
+        _absorb_small_regions(labels, parent, cnt, ml, mp, mt, nreg, min_px, lut)
 
     # Flatten to consecutive labels in raster order of first appearance.
     remap = np.full(nreg, -1, np.int32)
+    for i in range(nreg):
+        parent[i] = _find(parent, i)
     nlab = 0
     for y in range(h):
         for x in range(w):
-            r = _find(parent, labels[y, x])
+            r = parent[labels[y, x]]
             if remap[r] < 0:
                 remap[r] = nlab
                 nlab += 1
@@ -176,13 +180,32 @@ def _segment_kernel(theta, phi, lum, delta, a, b, c, region_mode, min_px, labels
 
 
 @numba.njit(cache=True, nogil=True)
-def _absorb_small_regions(labels, parent, cnt, sl, sp, st, nreg, min_px, a, b, c):
-    """Merge every region smaller than min_px pixels into its nearest adjacent region."""
+def _absorb_small_regions(labels, parent, cnt, ml, mp, mt, nreg, min_px, lut):
+    """Merge every region smaller than min_px pixels into its nearest adjacent region.
+
+    The pixel grid is scanned once for pairs of 4-adjacent pixels of different regions;
+    the merging rounds then only walk that edge list.
+    """
     h, w = labels.shape
+    cap = 2 * h * w
+    ea = np.empty(cap, np.int32)
+    eb = np.empty(cap, np.int32)
+    ne = 0
+    for y in range(h):
+        for x in range(w):
+            r = labels[y, x]
+            if x + 1 < w and labels[y, x + 1] != r:
+                ea[ne] = r
+                eb[ne] = labels[y, x + 1]
+                ne += 1
+            if y + 1 < h and labels[y + 1, x] != r:
+                ea[ne] = r
+                eb[ne] = labels[y + 1, x]
+                ne += 1
     root_of = np.empty(nreg, np.int32)
     best = np.empty(nreg, np.int32)
     bestd = np.empty(nreg, np.float64)
-    for _ in range(4):
+    for _ in range(8):
         n_small = 0
         for i in range(nreg):
             r = _find(parent, i)
@@ -193,38 +216,34 @@ def _absorb_small_regions(labels, parent, cnt, sl, sp, st, nreg, min_px, a, b, c
             break
         best[:] = -1
         bestd[:] = 1e30
-        for y in range(h):
-            for x in range(w):
-                r = root_of[labels[y, x]]
-                small_r = cnt[r] < min_px
-                for k in range(2):
-                    if k == 0:
-                        if x + 1 >= w:
-                            continue
-                        q = root_of[labels[y, x + 1]]
-                    else:
-                        if y + 1 >= h:
-                            continue
-                        q = root_of[labels[y + 1, x]]
-                    if q == r:
-                        continue
-                    small_q = cnt[q] < min_px
-                    if not (small_r or small_q):
-                        continue
-                    d = _region_distance(cnt, sl, sp, st, r, q, a, b, c)
-                    if small_r and d < bestd[r]:
-                        bestd[r] = d
-                        best[r] = q
-                    if small_q and d < bestd[q]:
-                        bestd[q] = d
-                        best[q] = r
+        k = 0
+        for e in range(ne):
+            r = root_of[ea[e]]
+            q = root_of[eb[e]]
+            if r == q:
+                continue  # merged already: drop the edge from later rounds
+            ea[k] = r
+            eb[k] = q
+            k += 1
+            small_r = cnt[r] < min_px
+            small_q = cnt[q] < min_px
+            if not (small_r or small_q):
+                continue
+            d = _dist(ml[r], mp[r], mt[r], ml[q], mp[q], mt[q], lut)
+            if small_r and d < bestd[r]:
+                bestd[r] = d
+                best[r] = q
+            if small_q and d < bestd[q]:
+                bestd[q] = d
+                best[q] = r
+        ne = k
         merged = 0
         for r in range(nreg):
             if best[r] >= 0 and root_of[r] == r and cnt[r] < min_px:
                 rr = _find(parent, r)
                 qq = _find(parent, best[r])
                 if rr != qq:
-                    _union(parent, cnt, sl, sp, st, rr, qq)
+                    _union(parent, cnt, ml, mp, mt, rr, qq)
                     merged += 1
         if merged == 0:
             break
