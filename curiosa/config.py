@@ -64,6 +64,9 @@ class PerceptionConfig:
     compare : {"pixel", "region"}
         What a pixel is compared with in Algorithm 3: the neighbouring pixel (thesis) or
         the running mean of the neighbouring region.
+    merge : float
+        Two neighbouring regions are merged (Algorithm 3) when their distance is below
+        ``merge * delta``; 1 as in the thesis, smaller values leak less.
     min_size : float
         Regions smaller than this fraction of the image are merged into their nearest
         adjacent region after the raster pass (0 = off).
@@ -94,6 +97,7 @@ class PerceptionConfig:
     b: float = 0.4
     c: float = 0.8
     compare: str = "region"
+    merge: float = 1.0
     min_size: float = 0.001
     threshold: str = "adaptive"
     t_s: float = 1.4
@@ -112,6 +116,7 @@ class PerceptionConfig:
             "b": 0.0 <= self.b <= 1.0,
             "c": 0.0 <= self.c <= 1.0,
             "compare": self.compare in ("pixel", "region"),
+            "merge": 0.0 <= self.merge <= 1.0,
             "min_size": 0.0 <= self.min_size < 1.0,
             "threshold": self.threshold in ("absolute", "adaptive"),
             "t_s": self.t_s >= 0,

@@ -100,7 +100,7 @@ def _add_pixel(cnt, ml, mp, mt, r, lv, pv, tv):
 
 
 @numba.njit(cache=True, nogil=True)
-def _segment_kernel(theta, phi, lum, delta, a, b, c, region_mode, min_px, labels):
+def _segment_kernel(theta, phi, lum, delta, a, b, c, region_mode, min_px, merge_delta, labels):
     h, w = lum.shape
     n = h * w
     lut = _alpha_table(a, b, c)
@@ -123,7 +123,7 @@ def _segment_kernel(theta, phi, lum, delta, a, b, c, region_mode, min_px, labels
                 ru = _find(parent, labels[y - 1, x])
             if rl >= 0 and ru >= 0 and rl != ru:
                 # Algorithm 3's merge: the two neighbouring regions are alike.
-                if _dist(ml[rl], mp[rl], mt[rl], ml[ru], mp[ru], mt[ru], lut) < delta:
+                if _dist(ml[rl], mp[rl], mt[rl], ml[ru], mp[ru], mt[ru], lut) < merge_delta:
                     rl = _union(parent, cnt, ml, mp, mt, rl, ru)
                     ru = rl
             target = -1
@@ -266,6 +266,7 @@ def segment_channels(theta, phi, lum, cfg: PerceptionConfig) -> np.ndarray:
         float(cfg.c),
         cfg.compare == "region",
         min_px,
+        float(cfg.delta * cfg.merge),
         labels,
     )
     return labels
