@@ -50,6 +50,9 @@ class PerceptionConfig:
         Grid step (pixels at 320 px long side; scaled with the image) at which the
         centre–surround feature is evaluated before bilinear interpolation; 1 = every
         pixel.
+    surround : {"clip", "reflect"}
+        Windows that cross the image border: ``"clip"`` counts only the pixels inside
+        (thesis §3.3.2.2); ``"reflect"`` mirrors the image beyond its border.
     smooth : bool
         Apply the final Gaussian (3x3 at 320x240, scaled with the image).
     contrast : {"mean", "border"}
@@ -86,16 +89,17 @@ class PerceptionConfig:
     """
 
     bins: int = 16
-    eq5: str = "spec"
+    eq5: str = "printed"
     scaling: str = "max"
     stride: int = 4
+    surround: str = "reflect"
     smooth: bool = True
-    contrast: str = "border"
+    contrast: str = "mean"
     center_prior: float = 0.25
-    delta: float = 15.0
+    delta: float = 12.0
     a: float = 0.1
     b: float = 0.4
-    c: float = 0.8
+    c: float = 0.85
     compare: str = "region"
     merge: float = 1.0
     min_size: float = 0.001
@@ -103,7 +107,7 @@ class PerceptionConfig:
     t_s: float = 1.4
     t_var: float = 0.0
     min_area: float = 0.01
-    border_cut: float = 0.3
+    border_cut: float = 0.2
 
     def __post_init__(self) -> None:
         checks = {
@@ -111,6 +115,7 @@ class PerceptionConfig:
             "eq5": self.eq5 in ("spec", "printed"),
             "scaling": self.scaling in ("fixed", "max"),
             "stride": self.stride >= 1,
+            "surround": self.surround in ("clip", "reflect"),
             "delta": self.delta > 0,
             "a": 0.0 <= self.a <= 1.0,
             "b": 0.0 <= self.b <= 1.0,
@@ -137,6 +142,7 @@ THESIS = PerceptionConfig(
     eq5="spec",
     scaling="max",
     stride=1,
+    surround="clip",
     smooth=True,
     contrast="mean",
     center_prior=0.0,

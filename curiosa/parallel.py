@@ -2,18 +2,54 @@
 
 A ``LocalCluster`` of single-threaded worker processes by default (``workers`` of them),
 an existing cluster when a scheduler address is given, or plain in-process execution
-with ``workers=0`` (for debugging and tiny inputs).
+with ``workers=0`` (for debugging and tiny inputs). :func:`dask_client` keeps one cluster
+alive across several :func:`parallel_map` calls.
 """
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
-from collections.abc import Callable, Sequence
+import warnings
+from collections.abc import Callable, Iterator, Sequence
 from typing import Any, TypeVar
 
 T = TypeVar("T")
 R = TypeVar("R")
+
+
+@contextlib.contextmanager
+def dask_client(workers: int | None = None, scheduler: str | None = None) -> Iterator[Any]:
+    """A dask ``Client``: to ``scheduler`` if given, else to a new ``LocalCluster`` of
+    ``workers`` single-threaded processes (default: the number of cores); ``None`` is
+    yielded for ``workers=0`` (run in this process)."""
+    if scheduler is None and workers == 0:
+        yield None
+        return
+    from distributed import Client, LocalCluster
+
+    # A second cluster on this machine finds the dashboard port taken; no dashboard is
+    # wanted anyway.
+    warnings.filterwarnings("ignore", message=".*Port .* is already in use.*")
+    cluster = None
+    if scheduler is not None:
+        client = Client(scheduler)
+    else:
+        cluster = LocalCluster(
+            n_workers=workers or os.cpu_count() or 1,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=None,
+            silence_logs=logging.ERROR,
+        )
+        client = Client(cluster)
+    try:
+        yield client
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
 
 
 def parallel_map(
@@ -22,6 +58,7 @@ def parallel_map(
     *,
     workers: int | None = None,
     scheduler: str | None = None,
+    client: Any = None,
     desc: str = "working",
     progress: bool = True,
 ) -> list[R]:
@@ -34,56 +71,39 @@ def parallel_map(
     items : sequence
         Its arguments; keep them small (paths rather than arrays).
     workers : int or None
-        Worker processes of the local cluster (default: the number of cores); 0 runs
-        in this process.
+        Worker processes of a local cluster made for this call (default: the number of
+        cores); 0 runs in this process.
     scheduler : str or None
         Address of an existing dask scheduler (``tcp://host:8786``); overrides workers.
+    client : distributed.Client, optional
+        Use this client (see :func:`dask_client`) instead of making one.
     desc : str
         Label of the progress bar.
     progress : bool
         Show a tqdm progress bar.
     """
+    if client is None and not (scheduler is None and workers == 0):
+        with dask_client(workers, scheduler) as own:
+            return parallel_map(fn, items, client=own, desc=desc, progress=progress)
     from tqdm import tqdm
 
     bar = tqdm(total=len(items), desc=desc, unit="item", disable=not progress)
     try:
-        if scheduler is None and workers == 0:
+        if client is None:
             out = []
             for x in items:
                 out.append(fn(x))
                 bar.update(1)
             return out
-        import warnings
+        from distributed import as_completed
 
-        from distributed import Client, LocalCluster, as_completed
-
-        # A second cluster on this machine finds the dashboard port taken; no dashboard
-        # is wanted anyway.
-        warnings.filterwarnings("ignore", message=".*Port .* is already in use.*")
-        cluster = None
-        if scheduler is not None:
-            client = Client(scheduler)
-        else:
-            cluster = LocalCluster(
-                n_workers=workers or os.cpu_count() or 1,
-                threads_per_worker=1,
-                processes=True,
-                dashboard_address=None,
-                silence_logs=logging.ERROR,
-            )
-            client = Client(cluster)
-        try:
-            futures = client.map(fn, list(items), pure=False)
-            index = {f.key: i for i, f in enumerate(futures)}
-            results: list[Any] = [None] * len(items)
-            for fut in as_completed(futures):
-                results[index[fut.key]] = fut.result()
-                bar.update(1)
-                fut.release()
-            return results
-        finally:
-            client.close()
-            if cluster is not None:
-                cluster.close()
+        futures = client.map(fn, list(items), pure=False)
+        index = {f.key: i for i, f in enumerate(futures)}
+        results: list[Any] = [None] * len(items)
+        for fut in as_completed(futures):
+            results[index[fut.key]] = fut.result()
+            bar.update(1)
+            fut.release()
+        return results
     finally:
         bar.close()

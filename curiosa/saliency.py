@@ -64,47 +64,63 @@ def _global_kernel(theta, phi, lum, sat, band, out):
 
 
 @numba.njit(cache=True, nogil=True)
-def _center_surround_kernel(theta, phi, lum, sat, bins, s, rc, rq, printed_eq5):
-    """Centre–surround histogram contrast on a grid of s x s pixel blocks.
-
-    The integral histogram is built over blocks, so a window of (2 rc + 1) blocks is
-    summed with four look-ups per bin whatever its size (Porikli 2005). Returns the
-    feature D at every block, (ceil(H/s), ceil(W/s)) float32 in [0, 2].
-    """
+def _block_histograms(theta, phi, lum, sat, bins, s):
+    """Per s x s block: histograms of l, phi, theta, summed saturation, pixel count."""
     h, w = lum.shape
     nby = (h + s - 1) // s
     nbx = (w + s - 1) // s
+    hist = np.zeros((nby, nbx, 3, bins), np.int32)
+    ssat = np.zeros((nby, nbx), np.float64)
+    cnt = np.zeros((nby, nbx), np.int32)
+    scale = bins / 256.0
+    for y in range(h):
+        by = y // s
+        for x in range(w):
+            bx = x // s
+            hist[by, bx, 0, min(int(lum[y, x] * scale), bins - 1)] += 1
+            hist[by, bx, 1, min(int(phi[y, x] * scale), bins - 1)] += 1
+            hist[by, bx, 2, min(int(theta[y, x] * scale), bins - 1)] += 1
+            ssat[by, bx] += sat[y, x]
+            cnt[by, bx] += 1
+    return hist, ssat, cnt
+
+
+@numba.njit(cache=True, nogil=True)
+def _center_surround_blocks(hist, ssat, cnt, rc, rq, printed_eq5, ey0, ey1, ex0, ex1):
+    """Centre–surround histogram contrast over a grid of blocks.
+
+    An integral histogram over the blocks lets a window of (2 rc + 1) blocks be summed
+    with four look-ups per bin whatever its size (Porikli 2005). D is returned for the
+    blocks [ey0, ey1) x [ex0, ex1), float32 in [0, 2].
+    """
+    nby, nbx, _, bins = hist.shape
     ih = np.zeros((nby + 1, nbx + 1, 3, bins), np.int32)
     isat = np.zeros((nby + 1, nbx + 1), np.float64)
     icnt = np.zeros((nby + 1, nbx + 1), np.int32)
-    scale = bins / 256.0
-    for y in range(h):
-        by = y // s + 1
-        for x in range(w):
-            bx = x // s + 1
-            ih[by, bx, 0, min(int(lum[y, x] * scale), bins - 1)] += 1
-            ih[by, bx, 1, min(int(phi[y, x] * scale), bins - 1)] += 1
-            ih[by, bx, 2, min(int(theta[y, x] * scale), bins - 1)] += 1
-            isat[by, bx] += sat[y, x]
-            icnt[by, bx] += 1
-    # Inclusive prefix sums over both block axes.
     for by in range(1, nby + 1):
         for bx in range(1, nbx + 1):
-            isat[by, bx] += isat[by - 1, bx] + isat[by, bx - 1] - isat[by - 1, bx - 1]
-            icnt[by, bx] += icnt[by - 1, bx] + icnt[by, bx - 1] - icnt[by - 1, bx - 1]
+            isat[by, bx] = (
+                ssat[by - 1, bx - 1] + isat[by - 1, bx] + isat[by, bx - 1] - isat[by - 1, bx - 1]
+            )
+            icnt[by, bx] = (
+                cnt[by - 1, bx - 1] + icnt[by - 1, bx] + icnt[by, bx - 1] - icnt[by - 1, bx - 1]
+            )
             for ch in range(3):
                 for i in range(bins):
-                    ih[by, bx, ch, i] += (
-                        ih[by - 1, bx, ch, i] + ih[by, bx - 1, ch, i] - ih[by - 1, bx - 1, ch, i]
+                    ih[by, bx, ch, i] = (
+                        hist[by - 1, bx - 1, ch, i]
+                        + ih[by - 1, bx, ch, i]
+                        + ih[by, bx - 1, ch, i]
+                        - ih[by - 1, bx - 1, ch, i]
                     )
-    out = np.empty((nby, nbx), np.float32)
+    out = np.empty((ey1 - ey0, ex1 - ex0), np.float32)
     d = np.empty(3, np.float64)
-    for by in range(nby):
+    for by in range(ey0, ey1):
         cy0 = max(by - rc, 0)
         cy1 = min(by + rc + 1, nby)
         qy0 = max(by - rq, 0)
         qy1 = min(by + rq + 1, nby)
-        for bx in range(nbx):
+        for bx in range(ex0, ex1):
             cx0 = max(bx - rc, 0)
             cx1 = min(bx + rc + 1, nbx)
             qx0 = max(bx - rq, 0)
@@ -113,7 +129,7 @@ def _center_surround_kernel(theta, phi, lum, sat, bins, s, rc, rq, printed_eq5):
             nq = icnt[qy1, qx1] - icnt[qy0, qx1] - icnt[qy1, qx0] + icnt[qy0, qx0]
             nr = nq - nc
             if nr <= 0 or nc <= 0:
-                out[by, bx] = 0.0
+                out[by - ey0, bx - ex0] = 0.0
                 continue
             inv_c = 1.0 / nc
             inv_r = 1.0 / nr
@@ -138,10 +154,26 @@ def _center_surround_kernel(theta, phi, lum, sat, bins, s, rc, rq, printed_eq5):
             sg = _sigmoid(10.0 * (msat - 0.5))
             chroma = max(d[1], d[2])
             if printed_eq5:
-                out[by, bx] = sg * d[0] + (1.0 - sg) * chroma
+                out[by - ey0, bx - ex0] = sg * d[0] + (1.0 - sg) * chroma
             else:
-                out[by, bx] = sg * chroma + (1.0 - sg) * d[0]
+                out[by - ey0, bx - ex0] = sg * chroma + (1.0 - sg) * d[0]
     return out
+
+
+def _center_surround_kernel(theta, phi, lum, sat, bins, s, rc, rq, printed_eq5):
+    """D on the block grid with windows clipped to the image (thesis §3.3.2.2)."""
+    hist, ssat, cnt = _block_histograms(theta, phi, lum, sat, bins, s)
+    nby, nbx = cnt.shape
+    return _center_surround_blocks(hist, ssat, cnt, rc, rq, printed_eq5, 0, nby, 0, nbx)
+
+
+def _reflect_index(n: int, pad: int) -> np.ndarray:
+    """Indices 0..n-1 extended by ``pad`` on both sides, mirrored without repeating the
+    edge (like BORDER_REFLECT_101)."""
+    idx = np.arange(-pad, n + pad)
+    period = 2 * (n - 1) if n > 1 else 1
+    idx = np.abs(idx) % period
+    return np.where(idx >= n, period - idx, idx)
 
 
 def _window_radii(shape: tuple[int, int], p: float, stride: int) -> tuple[int, int, int]:
@@ -157,11 +189,37 @@ def _window_radii(shape: tuple[int, int], p: float, stride: int) -> tuple[int, i
 def _center_surround_from_channels(theta, phi, lum, sat, p: float, cfg: PerceptionConfig):
     h, w = lum.shape
     s, rc, rq = _window_radii((h, w), p, cfg.stride)
-    grid = _center_surround_kernel(theta, phi, lum, sat, cfg.bins, s, rc, rq, cfg.eq5 == "printed")
+    printed = cfg.eq5 == "printed"
+    if cfg.surround == "reflect":
+        # Mirror the image beyond its border so that windows near the border compare
+        # like with like instead of a clipped centre with a lopsided ring. The mirror is
+        # taken on the block histograms, so its cost does not grow with the padding.
+        hist, ssat, cnt = _block_histograms(theta, phi, lum, sat, cfg.bins, s)
+        nby, nbx = cnt.shape
+        py, px = min(rq + 1, nby - 1), min(rq + 1, nbx - 1)
+        iy, ix = _reflect_index(nby, py), _reflect_index(nbx, px)
+        grid = _center_surround_blocks(
+            np.ascontiguousarray(hist[iy][:, ix]),
+            np.ascontiguousarray(ssat[iy][:, ix]),
+            np.ascontiguousarray(cnt[iy][:, ix]),
+            rc,
+            rq,
+            printed,
+            py,
+            py + nby,
+            px,
+            px + nbx,
+        )
+        return np.ascontiguousarray(_upsample(grid, s, (h, w)))
+    grid = _center_surround_kernel(theta, phi, lum, sat, cfg.bins, s, rc, rq, printed)
+    return np.ascontiguousarray(_upsample(grid, s, (h, w)))
+
+
+def _upsample(grid: np.ndarray, s: int, shape: tuple[int, int]) -> np.ndarray:
     if s == 1:
         return grid
     up = cv2.resize(grid, (grid.shape[1] * s, grid.shape[0] * s), interpolation=cv2.INTER_LINEAR)
-    return np.ascontiguousarray(up[:h, :w])
+    return up[: shape[0], : shape[1]]
 
 
 def border_band(shape: tuple[int, int]) -> int:
