@@ -88,21 +88,21 @@ class PerceptionConfig:
         frame (5 % of the short side) is background; 1 = off.
     """
 
-    bins: int = 16
+    bins: int = 8
     eq5: str = "printed"
     scaling: str = "max"
     stride: int = 4
     surround: str = "reflect"
     smooth: bool = True
-    contrast: str = "mean"
+    contrast: str = "border"
     center_prior: float = 0.25
-    delta: float = 12.0
-    a: float = 0.1
-    b: float = 0.4
+    delta: float = 15.0
+    a: float = 0.0
+    b: float = 0.25
     c: float = 0.85
     compare: str = "region"
     merge: float = 1.0
-    min_size: float = 0.001
+    min_size: float = 0.0005
     threshold: str = "adaptive"
     t_s: float = 1.4
     t_var: float = 0.0

@@ -51,6 +51,14 @@ THESIS_SPACE: dict[str, list[Any]] = {
 }
 
 
+#: The fields each cached intermediate depends on (every other field only changes the
+#: selection).
+SEGMENTATION_FIELDS = ("delta", "a", "b", "c", "compare", "min_size", "merge")
+SALIENCY_FIELDS = (
+    "bins", "eq5", "scaling", "stride", "surround", "smooth", "contrast", "center_prior"
+)
+
+
 def score_configs(
     task: tuple[str, str, list[dict], float],
 ) -> list[float]:
@@ -70,12 +78,11 @@ def score_configs(
     out = []
     for fields in configs:
         cfg = PerceptionConfig(**fields)
-        seg_key = (cfg.delta, cfg.a, cfg.b, cfg.c, cfg.compare, cfg.min_size, cfg.merge)
+        seg_key = tuple(fields[k] for k in SEGMENTATION_FIELDS)
         if seg_key not in seg_cache:
             seg_cache[seg_key] = segment_channels(theta, phi, lum, cfg)
         labels = seg_cache[seg_key]
-        sal_key = (cfg.bins, cfg.eq5, cfg.scaling, cfg.stride, cfg.smooth, cfg.contrast,
-                   cfg.center_prior)
+        sal_key = tuple(fields[k] for k in SALIENCY_FIELDS)
         if sal_key not in sal_cache:
             sal_cache[sal_key] = saliency_from_channels(theta, phi, lum, sat, p, cfg)[0]
         sal = sal_cache[sal_key]
@@ -97,6 +104,7 @@ def coordinate_search(
     workers: int | None = None,
     scheduler: str | None = None,
     progress: bool = True,
+    skip: tuple[str, ...] = (),
 ) -> dict:
     """Coordinate ascent over ``space`` from ``start``; returns the record of the search.
 
@@ -110,6 +118,7 @@ def coordinate_search(
     base = resolve_config(start)
     if space is None:
         space = THESIS_SPACE if base.compare == "pixel" else DEFAULT_SPACE
+    space = {k: v for k, v in space.items() if k not in skip}
     t0 = time.perf_counter()
     with dask_client(workers, scheduler) as client:
 

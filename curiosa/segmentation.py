@@ -293,8 +293,9 @@ def segment(
     Returns
     -------
     (H, W) int32 ndarray
-        Region labels 0 .. n-1, numbered in raster order of first appearance; every
-        region is 4-connected.
+        Region labels 0 .. n-1, numbered in raster order of first appearance. Every
+        region is 8-connected: pixels join their left or upper neighbour, and the merge
+        of Algorithm 3 joins the regions of those two neighbours, which touch diagonally.
 
     Examples
     --------

@@ -54,3 +54,15 @@ def test_cli_refuses_test_split(fixtures_dir):
          "--split", "test"], capture_output=True, text=True, timeout=120,
     )
     assert proc.returncode == 2 and "never searches the test split" in proc.stderr
+
+
+def test_cache_keys_cover_every_field():
+    """A field missing from both cache keys would be silently ignored by the search."""
+    from dataclasses import fields
+
+    from curiosa.config import PerceptionConfig
+    from curiosa.fitting import SALIENCY_FIELDS, SEGMENTATION_FIELDS
+
+    selection_only = {"border_cut", "min_area", "t_s", "t_var", "threshold"}
+    names = {f.name for f in fields(PerceptionConfig)}
+    assert names == set(SEGMENTATION_FIELDS) | set(SALIENCY_FIELDS) | selection_only

@@ -131,7 +131,9 @@ def test_segment_two_halves_and_labels():
         assert len(np.unique(lab[:, : W // 2])) == 1
 
 
-def test_segment_regions_are_4_connected():
+def test_segment_regions_are_connected():
+    """Pixels join 4-neighbours; Algorithm 3 may merge the left and upper neighbours'
+    regions, which touch diagonally, so regions are 8-connected."""
     from scipy import ndimage
 
     rng = np.random.default_rng(5)
@@ -139,7 +141,7 @@ def test_segment_regions_are_4_connected():
     img = np.repeat(np.repeat(img, 3, axis=0), 3, axis=1)
     lab = segment(img)
     for k in np.unique(lab)[:50]:
-        _, n = ndimage.label(lab == k)
+        _, n = ndimage.label(lab == k, structure=np.ones((3, 3)))
         assert n == 1
 
 

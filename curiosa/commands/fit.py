@@ -20,6 +20,9 @@ def fit_params_command(
     out: Annotated[Path, typer.Option(help="Folder for the figures.")] = Path("bench/results"),
     workers: Annotated[int | None, typer.Option(help="Local dask workers (0: in-process).")] = None,
     scheduler: Annotated[str | None, typer.Option(help="Existing dask scheduler.")] = None,
+    skip: Annotated[
+        str, typer.Option(help="Comma-separated parameters to keep as they are.")
+    ] = "",
 ) -> None:
     """Coordinate ascent over the parameters the thesis leaves open (delta, a, b, c,
     bins, Eq. 5 variant, scaling, thresholds ...), scored by the mean thesis F on the
@@ -34,8 +37,10 @@ def fit_params_command(
     if limit:
         ds = ds.head(limit)
     pairs = [(str(ds[i][0]), str(ds[i][1])) for i in range(len(ds))]
+    skipped = tuple(s.strip() for s in skip.split(",") if s.strip())
     record = coordinate_search(pairs, config, rounds=rounds, p=p, workers=workers,
-                               scheduler=scheduler)
+                               scheduler=scheduler, skip=skipped)
+    record["skipped"] = list(skipped)
     record["dataset"] = str(dataset)
     record["split"] = split
     js, md = write_search(record, out, config)
