@@ -1,0 +1,1 @@
+"""Benchmarks of curiosa (``curiosa bench ...``); results go to ``bench/results``."""
