@@ -237,27 +237,47 @@ def _global_from_channels(theta, phi, lum, sat, contrast: str = "mean"):
 def center_prior(shape: tuple[int, int], sigma: float) -> np.ndarray:
     """Separable Gaussian centred on the image, sigma as a fraction of each side; (H, W)
     float32 with 1 at the centre."""
+    gy, gx = _prior_vectors(shape, sigma)
+    return np.outer(gy, gx)
+
+
+@numba.njit(cache=True, nogil=True, fastmath=True)
+def _fuse_kernel(m, d, m_scale, d_scale, m_cap, gy, gx, out):
+    """Eq. 6 on the scaled maps, times the separable prior gy x gx, in one pass."""
+    h, w = m.shape
+    for y in range(h):
+        py = gy[y]
+        for x in range(w):
+            mn = min(m[y, x] * m_scale, m_cap)
+            dn = d[y, x] * d_scale
+            v = dn if mn < dn else math.sqrt(mn * dn)
+            out[y, x] = v * py * gx[x]
+
+
+def _prior_vectors(shape: tuple[int, int], sigma: float) -> tuple[np.ndarray, np.ndarray]:
     h, w = shape
+    if sigma <= 0:
+        return np.ones(h, np.float32), np.ones(w, np.float32)
     gy = np.exp(-0.5 * ((np.arange(h) - (h - 1) / 2.0) / (sigma * h)) ** 2)
     gx = np.exp(-0.5 * ((np.arange(w) - (w - 1) / 2.0) / (sigma * w)) ** 2)
-    return np.outer(gy, gx).astype(np.float32)
+    return gy.astype(np.float32), gx.astype(np.float32)
 
 
 def _fuse(m: np.ndarray, d: np.ndarray, cfg: PerceptionConfig) -> np.ndarray:
     if cfg.scaling == "fixed":
-        mn = np.minimum(m * np.float32(1.0 / 255.0), np.float32(1.0))
-        dn = d * np.float32(0.5)
+        m_scale, d_scale, m_cap = 1.0 / 255.0, 0.5, 1.0
     else:
         # Stretch each map by its maximum, but never by less than a noise floor (one grey
         # level for M, a 2 % histogram difference for D): a flat image stays flat
         # instead of having its rounding noise stretched to 1.
-        mn = m * np.float32(1.0 / max(float(m.max()), _M_FLOOR))
-        dn = d * np.float32(1.0 / max(float(d.max()), _D_FLOOR))
+        m_scale = 1.0 / max(float(m.max()), _M_FLOOR)
+        d_scale = 1.0 / max(float(d.max()), _D_FLOOR)
+        m_cap = 1.0
     # Eq. 6: texture-only saliency (low M, high D) passes D through; elsewhere the
     # geometric mean asks both cues to agree.
-    final = np.where(mn < dn, dn, np.sqrt(mn * dn)).astype(np.float32)
-    if cfg.center_prior > 0:
-        final *= center_prior(final.shape, cfg.center_prior)
+    gy, gx = _prior_vectors(m.shape, cfg.center_prior)
+    final = np.empty(m.shape, np.float32)
+    _fuse_kernel(m, d, np.float32(m_scale), np.float32(d_scale), np.float32(m_cap), gy, gx, final)
     if cfg.smooth:
         k = max(3, int(round(3 * max(m.shape) / 320.0)) | 1)
         final = cv2.GaussianBlur(final, (k, k), 0)
