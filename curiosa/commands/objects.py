@@ -1,0 +1,194 @@
+"""``curiosa learn-objects`` (the on-line loop of Fig. 9) and ``curiosa bench objects``."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Annotated
+
+import numpy as np
+import typer
+
+
+def _frames_from_images(folder: Path) -> Iterator[tuple[str, str, np.ndarray]]:
+    from ..errors import ImageError
+    from ..io import list_images, load_image
+
+    for path in list_images([folder]):
+        try:
+            img = load_image(path)
+        except ImageError as exc:
+            typer.secho(f"skipped: {exc}", fg=typer.colors.YELLOW, err=True)
+            continue
+        yield path.name, str(path), img
+
+
+def _frames_from_capture(cap, name: str, every: int, live: bool
+                         ) -> Iterator[tuple[str, str, np.ndarray]]:
+    import cv2
+
+    k = -1
+    try:
+        while True:
+            ok, frame = cap.read()
+            if not ok:
+                return
+            k += 1
+            if k % every:
+                continue
+            rgb = cv2.cvtColor(frame, cv2.COLOR_BGR2RGB)
+            fid = f"{name}@{time.time():.3f}" if live else f"{name}#{k:06d}"
+            yield fid, name, np.ascontiguousarray(rgb)
+    finally:
+        cap.release()
+
+
+def learn_objects_command(
+    memory: Annotated[Path, typer.Option("--memory", "-m", help="Long-term memory file "
+                                          "(SQLite; created when absent, continued when it "
+                                          "exists).", show_default=False)],
+    images: Annotated[Path | None, typer.Option("--images", help="Folder of images, "
+                                                "taken in name order.")] = None,
+    video: Annotated[Path | None, typer.Option("--video", help="Video file.")] = None,
+    camera: Annotated[int | None, typer.Option("--camera", help="Camera index "
+                                               "(cv2.VideoCapture).")] = None,
+    out: Annotated[Path | None, typer.Option("--out", "-o", help="Folder for the HTML "
+                                             "gallery of groups (default: MEMORY.gallery/).")
+                   ] = None,
+    min_members: Annotated[int, typer.Option("--min-members", "-n", help="Train a "
+                                             "detector for a group once it has N "
+                                             "fragments.")] = 5,
+    method: Annotated[str, typer.Option(help="Keypoints: 'sift' or 'orb' (fast).")] = "sift",
+    p: Annotated[float, typer.Option("--p", help="Visual attention scale.")] = 0.4,
+    config: Annotated[str, typer.Option(help="Perception parameters: 'default' or "
+                                        "'thesis'.")] = "default",
+    every: Annotated[int, typer.Option(help="Video/camera: use every k-th frame.")] = 1,
+    max_frames: Annotated[int | None, typer.Option(help="Stop after this many new "
+                                                   "frames.")] = None,
+    budget_ms: Annotated[float, typer.Option(help="Per-frame time budget of direct "
+                                             "detection (ms).")] = 33.0,
+    cascade: Annotated[bool, typer.Option(help="Also train a Viola-Jones cascade per group "
+                                          "(needs curiosa.detectors.cascade; slow).")
+                       ] = False,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
+) -> None:
+    """Learn objects on-line from images, a video or a camera (thesis Fig. 9).
+
+    Per frame: detect the objects already learned (anywhere, salient or not), extract the
+    salient objects, group them (Algorithm 1), and train a keypoint detector for every
+    group that reached --min-members fragments. Everything goes to the --memory file, one
+    transaction per frame; rerunning on the same input continues where it stopped
+    (frames already in the memory are skipped). Writes an HTML gallery of the groups.
+    """
+    from ..errors import ParameterError
+    from ..memory import Memory
+
+    chosen = [x is not None for x in (images, video, camera)]
+    if sum(chosen) != 1:
+        raise ParameterError("give exactly one of --images DIR, --video FILE, --camera N")
+    if every < 1:
+        raise ParameterError(f"--every must be >= 1, got {every}")
+    mem = Memory(memory)  # first: a foreign or damaged file is refused before any work
+    try:
+        _learn(mem, memory, images, video, camera, out, min_members, method, p, config,
+               every, max_frames, budget_ms, quiet, cascade)
+    finally:
+        mem.close()
+
+
+def _learn(mem, memory, images, video, camera, out, min_members, method, p, config, every,
+           max_frames, budget_ms, quiet, cascade) -> None:
+    import cv2
+    from tqdm import tqdm
+
+    from ..errors import ParameterError
+    from ..learning import ObjectLearner, write_gallery
+
+    if images is not None:
+        frames = _frames_from_images(images)
+        total = None
+        from ..io import list_images
+
+        total = len(list_images([images]))
+    elif video is not None:
+        if not video.exists():
+            raise ParameterError(f"{video}: no such video file")
+        cap = cv2.VideoCapture(str(video))
+        if not cap.isOpened():
+            raise ParameterError(f"{video}: cannot open as a video")
+        n = int(cap.get(cv2.CAP_PROP_FRAME_COUNT))
+        total = (n + every - 1) // every if n > 0 else None
+        frames = _frames_from_capture(cap, video.name, every, live=False)
+    else:
+        cap = cv2.VideoCapture(int(camera))
+        if not cap.isOpened():
+            raise ParameterError(f"camera {camera}: cannot open")
+        total = None
+        frames = _frames_from_capture(cap, f"camera{camera}", every, live=True)
+
+    out_dir = out if out is not None else memory.with_name(memory.name + ".gallery")
+    learner = ObjectLearner(mem, min_members=min_members, method=method, p=p,
+                            config=config, budget_ms=budget_ms, cascade=cascade)
+    done = skipped = n_det = 0
+    bar = tqdm(total=total, desc="learning", unit="frame", disable=quiet)
+    try:
+        for fid, source, img in frames:
+            bar.update(1)
+            if mem.has_image(fid):
+                skipped += 1
+                continue
+            res = learner.step(img, fid, source)
+            done += 1
+            n_det += len(res.detections)
+            bar.set_postfix(groups=len(mem.grouper), detectors=len(learner.detector),
+                            seen=n_det)
+            if max_frames is not None and done >= max_frames:
+                break
+    except KeyboardInterrupt:
+        typer.echo("interrupted: the frames learned so far are kept")
+    finally:
+        bar.close()
+    page = write_gallery(mem, out_dir, min_members=min(2, min_members))
+    typer.echo(
+        f"{done} new frame(s) ({skipped} already in memory), {len(mem.grouper)} group(s), "
+        f"{len(learner.detector)} object detector(s), {n_det} detection(s); "
+        f"memory {memory}; gallery {page}"
+    )
+
+
+def bench_objects_command(
+    coil: Annotated[Path, typer.Option(help="COIL-100 folder.")] = Path(
+        "../shared/data/coil100"),
+    backgrounds: Annotated[list[Path], typer.Option(
+        "--backgrounds", help="Saliency dataset folders (images/ + masks/) for backgrounds.")
+    ] = [Path("../shared/data/saliency/SOD"), Path("../shared/data/saliency/ECSSD")],  # noqa: B006
+    objects: Annotated[int, typer.Option(help="Objects learned.")] = 20,
+    scale_objects: Annotated[int, typer.Option(help="Objects learned for the 33 ms "
+                                               "frame-budget test.")] = 50,
+    seed: Annotated[int, typer.Option(help="Random seed (scenes, objects, backgrounds).")] = 0,
+    config: Annotated[str, typer.Option(help="Perception parameters.")] = "default",
+    p: Annotated[float, typer.Option("--p", help="Visual attention scale.")] = 0.4,
+    out: Annotated[Path, typer.Option(help="Results folder.")] = Path("bench/results"),
+    quick: Annotated[bool, typer.Option(help="Small run (5 objects) to check the "
+                                        "pipeline.")] = False,
+) -> None:
+    """Object learning on COIL-100 views composited onto cluttered photographs.
+
+    Measures: correct extraction of the presented object (thesis 82 %), fragments in the
+    right group (thesis 96 %), keypoint detection and false-positive rates on held-out
+    views and backgrounds (thesis 90.3 % / 0.5 %), ms per frame, and detection of 50
+    learned objects within a 33 ms frame on one core. Writes objects.md, objects.json and
+    objects_gallery.png to --out.
+    """
+    from ..objects_bench import run_objects_bench
+
+    res = run_objects_bench(coil=coil, backgrounds=backgrounds, n_objects=5 if quick else
+                            objects, n_scale=10 if quick else scale_objects, seed=seed,
+                            config=config, p=p, out=out, progress=True)
+    typer.echo(res["summary"])
+
+
+def register(app: typer.Typer, bench_app: typer.Typer) -> None:
+    app.command("learn-objects")(learn_objects_command)
+    bench_app.command("objects")(bench_objects_command)

@@ -1,0 +1,818 @@
+"""Keypoint-matching detector learned from a group's fragments (thesis §3.5.2.1, spec §8).
+
+The thesis matched SURF keypoints; SURF is patented and not in OpenCV's wheels, so SIFT is
+the default and ORB the fast option. Each fragment of a group becomes a *template*: its
+keypoints (centres inside the fragment's mask, descriptors from the unmasked crop so that
+the object's edge against its surroundings is described, as the thesis asks) are
+extracted once, at training time.
+
+Detection in a frame:
+
+1. keypoints and descriptors of the whole frame are computed once;
+2. the frame is matched to the templates (L2 for SIFT, Hamming for ORB) with a ratio
+   test: by default (``strategy="index"``) through one nearest-neighbour index over all
+   templates, a frame descriptor being kept when its nearest template descriptor is
+   clearly nearer than the nearest one of any *other object*; with
+   ``strategy="templates"`` (the thesis's scheme) each template is brute-force matched
+   and a match kept when the nearest frame descriptor is clearly nearer than the second;
+3. with at least ``min_matches`` matches, a homography template -> frame is fitted with
+   RANSAC; the detection is accepted when at least ``min_inliers`` matches agree and the
+   template's outline, projected through the homography, is a plausible object (convex,
+   not folded, not degenerate, scale within ``scale_range`` of the template's size);
+4. the projected outline (the fragment's contour) and its bounding box are the detection.
+
+Many templates are matched in parallel threads (``concurrent.futures``; OpenCV releases the
+GIL inside ``knnMatch`` and ``findHomography``) until the per-frame time budget runs out
+(the thesis: "until the next frame arrives"). Templates are tried in rounds: the first round
+takes the template with most keypoints of every object, the second round the second best
+of every object, and so on — "templates with most keypoints first" without letting one
+richly textured object use the whole budget. Once an object is found, its remaining
+templates are skipped.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+import threading
+import time
+from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from ..errors import ParameterError
+
+__all__ = [
+    "Detection",
+    "DetectionStats",
+    "KeypointDetector",
+    "ObjectModel",
+    "Template",
+    "train_object",
+]
+
+METHODS = ("sift", "orb")
+# SIFT contrast threshold: lower than Lowe's 0.04 because fragments are small and many
+# household objects are weakly textured (measured on COIL-100: see bench/results).
+SIFT_CONTRAST = 0.02
+
+
+def _make_extractor(method: str, nfeatures: int):
+    if method == "sift":
+        return cv2.SIFT_create(nfeatures=nfeatures, contrastThreshold=SIFT_CONTRAST)
+    if method == "orb":
+        # small fast threshold and edge margin: fragments are small
+        return cv2.ORB_create(
+            nfeatures=nfeatures,
+            scaleFactor=1.2,
+            nlevels=6,
+            edgeThreshold=15,
+            patchSize=15,
+            fastThreshold=10,
+        )
+    raise ParameterError(f"unknown keypoint method {method!r}; choose one of {METHODS}")
+
+
+def _norm(method: str) -> int:
+    return cv2.NORM_L2 if method == "sift" else cv2.NORM_HAMMING
+
+
+def _grey(image: np.ndarray) -> np.ndarray:
+    image = np.asarray(image)
+    if image.ndim == 2:
+        g = image
+    elif image.ndim == 3 and image.shape[2] == 3:
+        g = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
+    else:
+        raise ParameterError(f"image must be (H, W) or (H, W, 3), got shape {image.shape}")
+    if g.dtype != np.uint8:
+        raise ParameterError(f"image must be uint8, got {g.dtype}")
+    return np.ascontiguousarray(g)
+
+
+@dataclass
+class Template:
+    """Keypoints of one fragment.
+
+    Attributes
+    ----------
+    points : (n, 2) float32
+        Keypoint positions in the template crop.
+    descriptors : (n, d) float32 (SIFT) or uint8 (ORB)
+    size : (w, h)
+        Crop size.
+    outline : (m, 2) float32
+        The fragment's outer contour (simplified), in crop coordinates; the crop's
+        rectangle when no mask was given.
+    """
+
+    points: np.ndarray
+    descriptors: np.ndarray
+    size: tuple[int, int]
+    outline: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.points)
+
+
+@dataclass
+class ObjectModel:
+    """All templates of one learned object (one group).
+
+    Attributes
+    ----------
+    label : int
+        The group id.
+    method : {"sift", "orb"}
+    templates : list of Template
+        Sorted by number of keypoints, most first.
+    """
+
+    label: int
+    method: str
+    templates: list[Template] = field(default_factory=list)
+
+    @property
+    def n_keypoints(self) -> int:
+        """Total keypoints over the templates."""
+        return sum(len(t) for t in self.templates)
+
+    def to_bytes(self) -> bytes:
+        """Serialise (a compressed ``.npz``; see :meth:`from_bytes`)."""
+        arrays: dict[str, np.ndarray] = {}
+        meta = {
+            "label": int(self.label),
+            "method": self.method,
+            "n": len(self.templates),
+            "format": "curiosa-keypoints-1",
+        }
+        for i, t in enumerate(self.templates):
+            arrays[f"p{i}"] = t.points
+            arrays[f"d{i}"] = t.descriptors
+            arrays[f"s{i}"] = np.array(t.size, np.int32)
+            arrays[f"o{i}"] = t.outline
+        arrays["meta"] = np.frombuffer(json.dumps(meta).encode(), np.uint8)
+        buf = io.BytesIO()
+        np.savez_compressed(buf, **arrays)
+        return buf.getvalue()
+
+    @classmethod
+    def from_bytes(cls, data: bytes) -> ObjectModel:
+        """Inverse of :meth:`to_bytes`."""
+        try:
+            z = np.load(io.BytesIO(data), allow_pickle=False)
+            meta = json.loads(bytes(z["meta"]).decode())
+        except Exception as exc:  # noqa: BLE001 - any decoding failure
+            raise ParameterError(f"not a serialised keypoint model ({exc})") from None
+        if meta.get("format") != "curiosa-keypoints-1":
+            raise ParameterError(f"unknown keypoint model format {meta.get('format')!r}")
+        temps = [
+            Template(z[f"p{i}"], z[f"d{i}"], tuple(int(v) for v in z[f"s{i}"]), z[f"o{i}"])
+            for i in range(meta["n"])
+        ]
+        return cls(int(meta["label"]), meta["method"], temps)
+
+
+def _outline(mask: np.ndarray | None, w: int, h: int) -> np.ndarray:
+    if mask is not None and mask.any():
+        cs, _ = cv2.findContours(mask.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+        c = max(cs, key=cv2.contourArea)
+        eps = 0.01 * cv2.arcLength(c, True)
+        c = cv2.approxPolyDP(c, eps, True)
+        if len(c) >= 3:
+            return c.reshape(-1, 2).astype(np.float32)
+    return np.array([[0, 0], [w - 1, 0], [w - 1, h - 1], [0, h - 1]], np.float32)
+
+
+def make_template(
+    crop: np.ndarray,
+    mask: np.ndarray | None = None,
+    method: str = "sift",
+    nfeatures: int = 300,
+    upscale_below: int = 96,
+) -> Template:
+    """Keypoints of one fragment crop.
+
+    Parameters
+    ----------
+    crop : (h, w, 3) or (h, w) uint8
+        The fragment's bounding box (unmasked, so the object's edge is described).
+    mask : (h, w) bool, optional
+        Object pixels; keypoints are kept only where the (slightly dilated) mask is set.
+    method : {"sift", "orb"}
+    nfeatures : int
+        Largest number of keypoints kept.
+    upscale_below : int
+        Crops whose long side is shorter are enlarged (bilinear) to that size before
+        extraction, since small fragments otherwise give few keypoints; points are mapped
+        back to crop coordinates.
+    """
+    g = _grey(crop)
+    h, w = g.shape
+    m8 = None
+    if mask is not None:
+        mask = np.asarray(mask, bool)
+        if mask.shape != (h, w):
+            raise ParameterError(f"mask shape {mask.shape} does not match crop {(h, w)}")
+        m8 = cv2.dilate(mask.astype(np.uint8) * 255, np.ones((3, 3), np.uint8))
+    s = 1.0
+    if max(h, w) < upscale_below:
+        s = upscale_below / max(h, w)
+        g = cv2.resize(g, (round(w * s), round(h * s)), interpolation=cv2.INTER_LINEAR)
+        if m8 is not None:
+            m8 = cv2.resize(m8, (g.shape[1], g.shape[0]), interpolation=cv2.INTER_NEAREST)
+    ext = _make_extractor(method, nfeatures)
+    kps, desc = ext.detectAndCompute(g, m8)
+    if desc is None or not kps:
+        pts = np.zeros((0, 2), np.float32)
+        desc = np.zeros(
+            (0, 128 if method == "sift" else 32), np.float32 if method == "sift" else np.uint8
+        )
+    else:
+        pts = np.array([k.pt for k in kps], np.float32) / s
+    return Template(pts, desc, (w, h), _outline(mask, w, h))
+
+
+def train_object(
+    label: int,
+    crops: Sequence[np.ndarray],
+    masks: Sequence | None = None,
+    method: str = "sift",
+    max_templates: int = 18,
+    min_keypoints: int = 8,
+    nfeatures: int = 300,
+) -> ObjectModel:
+    """Train the keypoint model of one object from its group's fragments.
+
+    Parameters
+    ----------
+    label : int
+        The group id reported with detections.
+    crops, masks : sequences
+        Fragment crops (unmasked bounding boxes) and their bool masks (or None).
+    method : {"sift", "orb"}
+    max_templates : int
+        At most this many fragments become templates, chosen evenly along the group's
+        arrival order (which, for a moving camera or turntable, spreads them over
+        viewpoints).
+    min_keypoints : int
+        Fragments with fewer keypoints are not used.
+    nfeatures : int
+        Keypoints per template.
+
+    Returns
+    -------
+    ObjectModel
+        Templates sorted by number of keypoints, most first; may be empty when no
+        fragment has enough texture.
+    """
+    if method not in METHODS:
+        raise ParameterError(f"unknown keypoint method {method!r}; choose one of {METHODS}")
+    if masks is None:
+        masks = [None] * len(crops)
+    if len(masks) != len(crops):
+        raise ParameterError(f"{len(masks)} masks for {len(crops)} crops")
+    n = len(crops)
+    idx = range(n) if n <= max_templates else np.linspace(0, n - 1, max_templates).round()
+    temps = []
+    for i in sorted({int(i) for i in idx}):
+        t = make_template(crops[i], masks[i], method, nfeatures)
+        if len(t) >= min_keypoints:
+            temps.append(t)
+    temps.sort(key=len, reverse=True)
+    return ObjectModel(int(label), method, temps)
+
+
+@dataclass
+class Detection:
+    """A learned object found in a frame.
+
+    Attributes
+    ----------
+    label : int
+        The object's (group's) id.
+    inliers : int
+        RANSAC inliers of the homography (the detection's score).
+    matches : int
+        Matches that passed the ratio test.
+    homography : (3, 3) float64
+        Template -> frame.
+    outline : (m, 2) float32
+        The template's outline projected into the frame.
+    bbox : tuple of int
+        ``(x, y, w, h)`` of the projected outline, clipped to the frame.
+    template : int
+        Index of the matching template in the object's model.
+    """
+
+    label: int
+    inliers: int
+    matches: int
+    homography: np.ndarray
+    outline: np.ndarray
+    bbox: tuple[int, int, int, int]
+    template: int
+
+    @property
+    def center(self) -> tuple[float, float]:
+        """Centre of the bounding box."""
+        x, y, w, h = self.bbox
+        return (x + w / 2.0, y + h / 2.0)
+
+
+@dataclass
+class DetectionStats:
+    """What one :meth:`KeypointDetector.detect` call did.
+
+    Attributes
+    ----------
+    ms : float
+        Wall time of the call.
+    cpu_ms : float
+        CPU time of the process during the call (all threads): the work done,
+        whatever else the machine is running.
+    ms_features : float
+        Of which: the frame's keypoints.
+    tried, skipped : int
+        Templates matched / not reached within the budget (or skipped because their
+        object was already found).
+    frame_keypoints : int
+    """
+
+    ms: float = 0.0
+    cpu_ms: float = 0.0
+    ms_features: float = 0.0
+    tried: int = 0
+    skipped: int = 0
+    frame_keypoints: int = 0
+    out_of_time: bool = False
+
+
+def _sane_homography(
+    H: np.ndarray, outline: np.ndarray, max_anisotropy: float = 3.0, max_perspective: float = 2.0
+) -> bool:
+    """Reject homographies no rigid object view produces: mirrored, strongly stretched
+    in one direction, or with strong perspective over the template."""
+    if abs(H[2, 2]) < 1e-12:
+        return False
+    Hn = H / H[2, 2]
+    a = Hn[:2, :2]
+    if np.linalg.det(a) <= 0:
+        return False
+    sv = np.linalg.svd(a, compute_uv=False)
+    if sv[1] <= 1e-9 or sv[0] / sv[1] > max_anisotropy:
+        return False
+    w = outline @ Hn[2, :2] + 1.0
+    return bool(w.min() > 0 and w.max() / w.min() <= max_perspective)
+
+
+def _plausible(
+    outline: np.ndarray, tsize: tuple[int, int], frame_shape, scale_range: tuple[float, float]
+) -> bool:
+    hull = cv2.convexHull(outline.reshape(-1, 1, 2))
+    area = float(cv2.contourArea(outline.reshape(-1, 1, 2)))
+    hull_area = float(cv2.contourArea(hull))
+    if hull_area <= 1.0 or area < 0.8 * hull_area:  # folded or strongly non-convex
+        return False
+    t_area = float(tsize[0] * tsize[1])
+    s = math.sqrt(hull_area / max(t_area, 1.0))
+    if not scale_range[0] <= s <= scale_range[1]:
+        return False
+    h, w = frame_shape[:2]
+    x0, y0 = outline.min(axis=0)
+    x1, y1 = outline.max(axis=0)
+    # mostly inside the frame
+    ix = max(0.0, min(x1, w) - max(x0, 0)) * max(0.0, min(y1, h) - max(y0, 0))
+    return ix >= 0.5 * (x1 - x0) * (y1 - y0)
+
+
+class KeypointDetector:
+    """Detects learned objects in frames by keypoint matching (thesis §3.5.2.1).
+
+    Parameters
+    ----------
+    method : {"sift", "orb"}, default "sift"
+    ratio : float, default 0.85
+        Lowe's ratio test (against the nearest *other object* in the index strategy,
+        which is why it can be looser than the usual 0.75-0.8).
+    min_matches : int, default 8
+        Ratio-test matches needed before fitting a homography.
+    min_inliers : int, default 6
+        RANSAC inliers needed to accept a detection.
+    min_inlier_ratio : float, default 0.2
+        ... and at least this share of the template's matches must be inliers (chance
+        homographies through clutter gather a handful of inliers among many matches).
+    ransac_threshold : float, default 5.0
+        Reprojection error (pixels) of an inlier.
+    scale_range : (float, float), default (0.25, 4.0)
+        Accepted sqrt(area) ratio of the projected outline to the template.
+    frame_features : int, default 1500
+        Keypoints extracted from each frame.
+    threads : int, default 2
+        Matching threads (1 = no thread pool).
+    budget_ms : float or None, default 33
+        Per-frame time budget of :meth:`detect`, frame keypoints included; templates not
+        started by then are skipped. None = try every template.
+    strategy : {"index", "templates"}, default "index"
+        ``"index"``: one approximate nearest-neighbour index (FLANN kd-trees for SIFT, LSH
+        for ORB) over the descriptors of every template; each frame descriptor is matched
+        once, the ratio test compares its nearest neighbour with the nearest one of a
+        *different object* (Lowe 2004: neighbouring views of one object share points);
+        matches vote for templates, which are verified (RANSAC) in order of votes.
+        ``"templates"``: the thesis's scheme — each template brute-force matched to the
+        frame (ratio test on the two nearest frame descriptors), in rounds of "most
+        keypoints first". The index costs O(log) per descriptor and suits many objects.
+    k, checks : int
+        Neighbours retrieved and FLANN leaf checks of the index strategy.
+    frame_scale : float, default 1
+        Frames are resized by this factor before their keypoints are computed (points are
+        mapped back). SIFT doubles the image internally first, so 0.5 costs about a
+        quarter and mostly drops the finest, interpolated scale.
+    guarantee_first : bool, default True
+        The first (most promising) template of every object is verified even after the
+        budget is spent, so that a slow machine still finds objects; later ones are
+        skipped. False makes the budget strict.
+
+    Examples
+    --------
+    >>> det = KeypointDetector("orb")                               # doctest: +SKIP
+    >>> det.add(train_object(3, crops, masks, method="orb"))        # doctest: +SKIP
+    >>> [d.label for d in det.detect(frame)]                        # doctest: +SKIP
+    [3]
+    """
+
+    def __init__(
+        self,
+        method: str = "sift",
+        ratio: float = 0.85,
+        min_matches: int = 8,
+        min_inliers: int = 6,
+        ransac_threshold: float = 5.0,
+        scale_range: tuple[float, float] = (0.25, 4.0),
+        frame_features: int = 1500,
+        threads: int = 2,
+        budget_ms: float | None = 33.0,
+        strategy: str = "index",
+        k: int = 6,
+        checks: int = 32,
+        guarantee_first: bool = True,
+        min_inlier_ratio: float = 0.2,
+        frame_scale: float = 1.0,
+    ) -> None:
+        if method not in METHODS:
+            raise ParameterError(f"unknown keypoint method {method!r}; choose one of {METHODS}")
+        if not 0.0 < ratio < 1.0:
+            raise ParameterError(f"ratio must be in (0, 1), got {ratio!r}")
+        if min_inliers < 4 or min_matches < min_inliers:
+            raise ParameterError("need min_matches >= min_inliers >= 4")
+        if strategy not in ("index", "templates"):
+            raise ParameterError(f"strategy must be 'index' or 'templates', got {strategy!r}")
+        if threads < 1:
+            raise ParameterError(f"threads must be >= 1, got {threads!r}")
+        if budget_ms is not None and budget_ms <= 0:
+            raise ParameterError(f"budget_ms must be > 0 or None, got {budget_ms!r}")
+        self.method = method
+        self.ratio = float(ratio)
+        self.min_matches = int(min_matches)
+        self.min_inliers = int(min_inliers)
+        self.ransac_threshold = float(ransac_threshold)
+        self.scale_range = (float(scale_range[0]), float(scale_range[1]))
+        self.frame_features = int(frame_features)
+        self.threads = int(threads)
+        self.budget_ms = budget_ms
+        self.strategy = strategy
+        self.guarantee_first = bool(guarantee_first)
+        self.min_inlier_ratio = float(min_inlier_ratio)
+        if not 0.1 <= frame_scale <= 4.0:
+            raise ParameterError(f"frame_scale must be in [0.1, 4], got {frame_scale!r}")
+        self.frame_scale = float(frame_scale)
+        self.k = int(k)
+        self.checks = int(checks)
+        self.models: dict[int, ObjectModel] = {}
+        self._index = None
+        self._extractor = _make_extractor(method, self.frame_features)
+        self._lock = threading.Lock()
+        self._pool: ThreadPoolExecutor | None = None
+        self._order: list[tuple[int, int]] | None = None
+        self.last_stats = DetectionStats()
+
+    # -- models ---------------------------------------------------------------------
+    def add(self, model: ObjectModel) -> None:
+        """Add (or replace) the model of one object."""
+        if model.method != self.method:
+            raise ParameterError(
+                f"model of object {model.label} uses {model.method}, detector uses {self.method}"
+            )
+        self.models[int(model.label)] = model
+        self._order = None
+        self._index = None
+
+    def remove(self, label: int) -> None:
+        """Forget one object."""
+        self.models.pop(int(label), None)
+        self._order = None
+        self._index = None
+
+    def fit_object(self, label: int, crops, masks=None, **kw) -> ObjectModel:
+        """Train and add the model of one object (see :func:`train_object`)."""
+        model = train_object(label, crops, masks, method=self.method, **kw)
+        self.add(model)
+        return model
+
+    def __len__(self) -> int:
+        return len(self.models)
+
+    def _schedule(self) -> list[tuple[int, int]]:
+        # rounds: rank r of every object, objects with more keypoints first within a round
+        if self._order is None:
+            order = []
+            for label, m in self.models.items():
+                for r, t in enumerate(m.templates):
+                    order.append((r, -len(t), label))
+            order.sort()
+            self._order = [(label, r) for r, _, label in order]
+        return self._order
+
+    # -- detection ------------------------------------------------------------------
+    def frame_features_of(self, image: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+        """Keypoint positions (n, 2) and descriptors of a frame."""
+        g = _grey(image)
+        if self.frame_scale != 1.0:
+            interp = cv2.INTER_AREA if self.frame_scale < 1 else cv2.INTER_LINEAR
+            g = cv2.resize(g, None, fx=self.frame_scale, fy=self.frame_scale, interpolation=interp)
+        with self._lock:  # feature extractors are not guaranteed thread-safe
+            kps, desc = self._extractor.detectAndCompute(g, None)
+        pts = np.array([k.pt for k in kps], np.float32).reshape(-1, 2) / self.frame_scale
+        return pts, desc
+
+    # -- geometric verification -------------------------------------------------------
+    def _verify(
+        self, label: int, rank: int, src: np.ndarray, dst: np.ndarray, shape, deadline
+    ) -> tuple[str, Detection | None]:
+        if deadline is not None and time.perf_counter() > deadline:
+            return "late", None
+        t = self.models[label].templates[rank]
+        if len(src) < self.min_matches:
+            return "tried", None
+        H, inl = cv2.findHomography(
+            src, dst, cv2.RANSAC, self.ransac_threshold, maxIters=500, confidence=0.995
+        )
+        if H is None or inl is None:
+            return "tried", None
+        n_in = int(inl.sum())
+        if n_in < max(self.min_inliers, self.min_inlier_ratio * len(src)):
+            return "tried", None
+        if not _sane_homography(H, t.outline):
+            return "tried", None
+        outline = cv2.perspectiveTransform(t.outline.reshape(-1, 1, 2), H).reshape(-1, 2)
+        if not np.isfinite(outline).all() or not _plausible(
+            outline, t.size, shape, self.scale_range
+        ):
+            return "tried", None
+        h, w = shape[:2]
+        x0, y0 = np.clip(outline.min(axis=0), 0, [w - 1, h - 1])
+        x1, y1 = np.clip(outline.max(axis=0), 0, [w - 1, h - 1])
+        bbox = (int(x0), int(y0), int(math.ceil(x1 - x0)) + 1, int(math.ceil(y1 - y0)) + 1)
+        return "tried", Detection(label, n_in, len(src), H, outline.astype(np.float32), bbox, rank)
+
+    # -- strategy "templates": every template matched by brute force (the thesis) ---------
+    def _match_template(self, label: int, rank: int, fpts, fdesc, shape, deadline):
+        if deadline is not None and time.perf_counter() > deadline:
+            return "late", None
+        t = self.models[label].templates[rank]
+        if len(t) < self.min_matches:
+            return "tried", None
+        knn = cv2.BFMatcher(_norm(self.method)).knnMatch(t.descriptors, fdesc, k=2)
+        src, dst, used = [], [], set()
+        for pair in knn:
+            if len(pair) < 2:
+                continue
+            a, b = pair
+            if a.distance < self.ratio * b.distance and a.trainIdx not in used:
+                used.add(a.trainIdx)
+                src.append(t.points[a.queryIdx])
+                dst.append(fpts[a.trainIdx])
+        return self._verify(
+            label,
+            rank,
+            np.asarray(src, np.float32).reshape(-1, 2),
+            np.asarray(dst, np.float32).reshape(-1, 2),
+            shape,
+            deadline,
+        )
+
+    # -- strategy "index": one nearest-neighbour index over all templates ------------------
+    def _build_index(self) -> None:
+        descs, obj, tmpl, pts = [], [], [], []
+        self._tlist: list[tuple[int, int]] = []
+        for label, m in self.models.items():
+            for r, t in enumerate(m.templates):
+                if len(t) == 0:
+                    continue
+                ti = len(self._tlist)
+                self._tlist.append((label, r))
+                descs.append(t.descriptors)
+                obj.append(np.full(len(t), label, np.int64))
+                tmpl.append(np.full(len(t), ti, np.int64))
+                pts.append(t.points)
+        if not descs:
+            self._index = False
+            return
+        self._idx_data = np.ascontiguousarray(np.vstack(descs))  # flann keeps a pointer
+        if self.method == "sift":
+            params = {"algorithm": 1, "trees": 4}  # randomised kd-trees
+        else:
+            params = {
+                "algorithm": 6,
+                "table_number": 6,
+                "key_size": 24,
+                "multi_probe_level": 0,
+            }  # LSH for binary descriptors
+        self._index = cv2.flann_Index(self._idx_data, params)
+        self._idx_obj = np.concatenate(obj)
+        self._idx_tmpl = np.concatenate(tmpl)
+        self._idx_pts = np.concatenate(pts).astype(np.float32)
+
+    def _index_candidates(self, fpts, fdesc, labels):
+        """Ratio-test matches grouped by template: list of (n, label, rank, src, dst)."""
+        if self._index is None:
+            self._build_index()
+        if self._index is False:
+            return []
+        k = int(min(self.k, len(self._idx_obj)))
+        if k < 2:
+            return []
+        q = np.ascontiguousarray(fdesc)
+        idx, dist = self._index.knnSearch(q, k, params={"checks": self.checks})
+        valid = idx >= 0
+        idx = np.where(valid, idx, 0)
+        dist = np.where(valid, dist.astype(np.float64), np.inf)
+        if self.method == "sift":
+            dist = np.sqrt(np.maximum(dist, 0.0))  # flann returns squared L2
+        obj = np.where(valid, self._idx_obj[idx], -1)
+        # Lowe (2004): compare with the nearest neighbour from a *different object*, since
+        # neighbouring views of the same object hold the same physical point. When all k
+        # neighbours are of one object, the k-th distance is a lower bound.
+        diff = obj[:, :, None] != obj[:, None, :]
+        d_other = np.where(diff, dist[:, None, :], np.inf).min(axis=2)
+        kth = np.where(np.isfinite(dist), dist, -np.inf).max(axis=1, keepdims=True)
+        d_other = np.where(np.isinf(d_other), kth, d_other)
+        ok = valid & (dist < self.ratio * d_other)
+        if labels is not None:
+            ok &= np.isin(obj, np.fromiter(labels, np.int64))
+        rows, cols = np.nonzero(ok)
+        if not len(rows):
+            return []
+        tid = self._idx_tmpl[idx[rows, cols]]
+        # one match per (frame keypoint, template): the nearest (cols are sorted by distance)
+        key = rows.astype(np.int64) * len(self._tlist) + tid
+        _, first = np.unique(key, return_index=True)
+        rows, cols, tid = rows[first], cols[first], tid[first]
+        order = np.argsort(tid, kind="stable")
+        rows, cols, tid = rows[order], cols[order], tid[order]
+        bounds = np.flatnonzero(np.diff(tid)) + 1
+        out = []
+        for r_, c_, t_ in zip(
+            np.split(rows, bounds), np.split(cols, bounds), np.split(tid, bounds), strict=True
+        ):
+            if len(r_) < self.min_matches:
+                continue
+            label, rank = self._tlist[int(t_[0])]
+            src = self._idx_pts[idx[r_, c_]]
+            dst = fpts[r_]
+            out.append((len(r_), label, rank, src, dst))
+        out.sort(key=lambda c: -c[0])
+        return out
+
+    # -- detection ------------------------------------------------------------------
+    def detect(
+        self,
+        image: np.ndarray,
+        budget_ms: float | None | str = "default",
+        labels: Sequence[int] | None = None,
+    ) -> list[Detection]:
+        """Find the learned objects in one frame.
+
+        Parameters
+        ----------
+        image : (H, W, 3) RGB or (H, W) grey uint8
+        budget_ms : float, None or "default"
+            Time budget for this call (``"default"``: the detector's ``budget_ms``);
+            None tries every candidate template.
+        labels : sequence of int, optional
+            Look only for these objects.
+
+        Returns
+        -------
+        list of Detection
+            At most one per object (its template with most inliers), most inliers first.
+            ``self.last_stats`` tells how many templates were tried in time.
+        """
+        t0 = time.perf_counter()
+        c0 = time.process_time()
+        budget = self.budget_ms if budget_ms == "default" else budget_ms
+        deadline = None if budget is None else t0 + budget / 1000.0
+        stats = DetectionStats()
+        shape = np.shape(image)
+        fpts, fdesc = self.frame_features_of(image)
+        stats.ms_features = (time.perf_counter() - t0) * 1000.0
+        stats.frame_keypoints = len(fpts)
+        found: dict[int, Detection] = {}
+        if fdesc is not None and len(fpts) >= self.min_matches and self.models:
+            if self.strategy == "index":
+                cands = self._index_candidates(fpts, fdesc, labels)
+                jobs = [(self._verify, (lab, r, s, d, shape), lab) for _, lab, r, s, d in cands]
+            else:
+                order = self._schedule()
+                if labels is not None:
+                    keep = {int(v) for v in labels}
+                    order = [o for o in order if o[0] in keep]
+                jobs = [
+                    (self._match_template, (lab, r, fpts, fdesc, shape), lab) for lab, r in order
+                ]
+            # the first job of every object always runs (a slow machine still sees each
+            # object's best template); later ones only while the budget lasts
+            seen: set[int] = set()
+            for i, (fn, args, lab) in enumerate(jobs):
+                first = self.guarantee_first and lab not in seen
+                seen.add(lab)
+                jobs[i] = (fn, (*args, None if first else deadline), lab)
+            self._run(jobs, found, stats)
+        stats.ms = (time.perf_counter() - t0) * 1000.0
+        stats.cpu_ms = (time.process_time() - c0) * 1000.0
+        self.last_stats = stats
+        return sorted(found.values(), key=lambda d: -d.inliers)
+
+    def _run(self, jobs, found: dict[int, Detection], stats: DetectionStats) -> None:
+        """Run verification jobs in order, ``threads`` at a time, until the deadline; an
+        object found skips its later jobs."""
+        step = self.threads
+        pool = self._get_pool() if self.threads > 1 else None
+        for i in range(0, len(jobs), step):
+            batch = [j for j in jobs[i : i + step] if j[2] not in found]
+            stats.skipped += min(step, len(jobs) - i) - len(batch)
+            if pool is None:
+                results = [fn(*args) for fn, args, _ in batch]
+            else:
+                futs = [pool.submit(fn, *args) for fn, args, _ in batch]
+                results = [f.result() for f in futs]
+            for (_, _, lab), (status, det) in zip(batch, results, strict=True):
+                if status == "late":
+                    stats.out_of_time = True
+                    stats.skipped += 1
+                    continue
+                stats.tried += 1
+                if det is not None and (lab not in found or det.inliers > found[lab].inliers):
+                    found[lab] = det
+            if stats.out_of_time:
+                stats.skipped += max(0, len(jobs) - i - step)
+                return
+
+    def _get_pool(self) -> ThreadPoolExecutor:
+        if self._pool is None:
+            self._pool = ThreadPoolExecutor(self.threads, thread_name_prefix="curiosa-kp")
+        return self._pool
+
+    def close(self) -> None:
+        """Stop the matching threads (also done when the detector is garbage collected)."""
+        if self._pool is not None:
+            self._pool.shutdown(wait=True)
+            self._pool = None
+
+    def __del__(self) -> None:  # pragma: no cover - best effort
+        try:
+            self.close()
+        except Exception:  # noqa: BLE001
+            pass
+
+    def __repr__(self) -> str:
+        return (
+            f"KeypointDetector({self.method!r}, {len(self.models)} object(s), "
+            f"{sum(len(m.templates) for m in self.models.values())} template(s))"
+        )
+
+
+def draw_detections(
+    image: np.ndarray, detections: Sequence[Detection], color=(0, 255, 0)
+) -> np.ndarray:
+    """Copy of ``image`` with each detection's projected outline and label drawn."""
+    out = np.ascontiguousarray(image.copy())
+    for d in detections:
+        pts = d.outline.reshape(-1, 1, 2).round().astype(np.int32)
+        cv2.polylines(out, [pts], True, color, 2, cv2.LINE_AA)
+        x, y, _, _ = d.bbox
+        cv2.putText(
+            out,
+            f"#{d.label}",
+            (x + 2, max(y - 3, 10)),
+            cv2.FONT_HERSHEY_SIMPLEX,
+            0.45,
+            color,
+            1,
+            cv2.LINE_AA,
+        )
+    return out

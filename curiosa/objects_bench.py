@@ -1,0 +1,519 @@
+"""``curiosa bench objects``: object learning on multi-view sequences with clutter.
+
+Protocol (deterministic for a given seed; all choices written here)
+-------------------------------------------------------------------
+* **Objects.** ``n_objects`` COIL-100 objects are drawn at random and *learned*; the
+  others are the *distractor* pool.
+* **Backgrounds.** SOD and ECSSD photographs, shuffled, split in two disjoint halves:
+  learning backgrounds and test backgrounds. Each is resized/cropped to 320 x 240.
+* **Scenes.** A scene is a background with the target pasted where it overlaps least with
+  the photograph's ground-truth salient object (and the other pasted objects), plus one or
+  two distractor COIL objects (random views) pasted the same way. Target long side
+  80–120 px, distractors 50–90 px.
+* **Learning sequence.** Object after object (as a tutor would show them), views at
+  0°, 20°, …, 340° (18 scenes per object) on learning backgrounds.
+* **Test set.** Held-out views 10°, 50°, …, 330° (9 per object, never seen in learning)
+  on test backgrounds with distractors from the pool; plus ``n_negatives`` scenes with
+  distractors only.
+
+Measures
+--------
+* **Extraction** (thesis 82 %): share of learning scenes where one fragment matches the
+  target with mask IoU >= 0.5; also the strict "whole, nothing else" reading: fragment
+  covers >= 75 % of the object and >= 90 % of the fragment is the object.
+* **Grouping** (thesis 96 %): every fragment is labelled with the pasted object it
+  matches (IoU >= 0.5; else "junk"); a group's label is the majority label of its
+  members; a *correct fragment of a learned object* is "in the right group" when its
+  group's label is its own. Also reported: objects whose largest group reaches
+  ``min_members`` (they get a detector) and groups per object.
+* **Keypoint detection** (thesis 90.3 %, false positives ~0.5 %): a detector is trained
+  from every group with >= ``min_members`` fragments and stands for its group's label.
+  On a test scene of object o, a hit is a detection of o whose box centre lies in o's
+  box. A false positive is a reported object at a place where it is not (wrong label or
+  wrong place), counted per (test image, learned object) pair over the positive and
+  negative test scenes. The detection rate is over all learned objects (an object without
+  a detector misses all its views) and, in brackets, over those with a detector.
+* Two pipelines: **full** (curiosa's extraction -> grouping -> detectors, unsupervised) and
+  **oracle extraction** (the target's true cut-out is the only fragment: grouping and
+  detectors measured free of the extraction's current quality).
+* **Frame budget**: ``n_scale`` objects (50) learned from their 18 learning views
+  (true cut-outs), then detection on held-out views restricted to one CPU core
+  (``sched_setaffinity``, ``cv2.setNumThreads(1)``, one matching thread) within a 33 ms
+  budget: ms per frame (mean, p95), share of frames within budget, detection rate under
+  the budget and without it.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import time
+from collections import Counter
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from .detectors.keypoints import KeypointDetector, draw_detections, train_object
+from .extraction import Fragment, extract_objects
+from .grouping import FragmentGrouper
+from .scenes import (
+    Scene,
+    coil_path,
+    coil_view,
+    compose,
+    list_backgrounds,
+    load_background,
+)
+
+LEARN_ANGLES = list(range(0, 360, 20))
+TEST_ANGLES = list(range(10, 360, 40))
+
+
+class _Views:
+    def __init__(self, root):
+        self.root = Path(root)
+        self._cache: dict = {}
+
+    def __call__(self, obj: int, angle: int):
+        key = (obj, angle)
+        if key not in self._cache:
+            self._cache[key] = coil_view(coil_path(self.root, obj, angle))
+        return self._cache[key]
+
+
+def _scene(views, bg_pair, target, angle, pool, rng) -> Scene:
+    bg, avoid = load_background(*bg_pair)
+    n_d = int(rng.integers(1, 3))
+    dist = [int(v) for v in rng.choice(pool, n_d, replace=False)]
+    items, sizes = [], []
+    if target is not None:
+        items.append((target, *views(target, angle)))
+        sizes.append(int(rng.integers(80, 121)))
+    for d in dist:
+        items.append((d, *views(d, int(rng.integers(36)) * 10)))
+        sizes.append(int(rng.integers(50, 91)))
+    s = compose(bg, avoid, items, rng, sizes)
+    s.background = str(bg_pair[0])
+    return s
+
+
+def _label_fragment(frag_mask, scene: Scene) -> tuple[int, float, float, float]:
+    best, best_iou, rec, prec = -1, 0.0, 0.0, 0.0
+    area_f = frag_mask.sum()
+    for obj in scene.objects:
+        inter = np.logical_and(frag_mask, obj.mask).sum()
+        if inter == 0:
+            continue
+        iou = inter / (area_f + obj.area - inter)
+        if iou > best_iou:
+            best, best_iou = obj.label, float(iou)
+            rec, prec = inter / max(obj.area, 1), inter / max(area_f, 1)
+    if best_iou < 0.5:
+        best = -1
+    return best, best_iou, float(rec), float(prec)
+
+
+def _oracle_fragment(scene: Scene) -> Fragment:
+    t = scene.objects[0]
+    return Fragment(t.mask, t.bbox, t.area, 1.0, image=scene.image)
+
+
+def _group_metrics(grouper: FragmentGrouper, labels: dict[int, list[int]], learned: set[int],
+                   min_members: int) -> tuple[dict, dict[int, int]]:
+    """labels: group id -> list of member labels (same order as members)."""
+    major = {}
+    for gid, labs in labels.items():
+        major[gid] = Counter(labs).most_common(1)[0][0]
+    right = total = 0
+    for gid, labs in labels.items():
+        for lab in labs:
+            if lab in learned:
+                total += 1
+                right += lab == major[gid]
+    big = {gid: major[gid] for gid, labs in labels.items()
+           if len(labs) >= min_members and major[gid] in learned}
+    per_obj = Counter(major[g] for g, labs in labels.items() if major[g] in learned)
+    covered = len(set(big.values()))
+    return {
+        "fragments_of_learned_objects": total,
+        "right_group_pct": round(100.0 * right / max(total, 1), 2),
+        "groups": len(grouper),
+        "groups_with_min_members": sum(len(v) >= min_members for v in labels.values()),
+        "objects_with_detector_group": covered,
+        "mean_groups_per_object": round(float(np.mean(list(per_obj.values()))), 2)
+        if per_obj else 0.0,
+    }, big
+
+
+def _train_detectors(grouper, big: dict[int, int], method: str) -> tuple[KeypointDetector,
+                                                                         dict[int, int]]:
+    det = KeypointDetector(method, budget_ms=None, threads=2)
+    gid_obj = {}
+    for gid, obj in big.items():
+        g = grouper.group(gid)
+        m = train_object(gid, [x.crop for x in g.members], [x.mask for x in g.members],
+                         method=method)
+        if m.templates:
+            det.add(m)
+            gid_obj[gid] = obj
+    return det, gid_obj
+
+
+TEXTURED_KEYPOINTS = 50  # mean keypoints per template of a "textured" object
+
+
+def _evaluate(det: KeypointDetector, gid_obj: dict[int, int], tests, learned: list[int],
+              budget_ms=None) -> dict:
+    hits = Counter()
+    fp = 0
+    n_pos = Counter()
+    ms = []
+    detectable = set(gid_obj.values())
+    for s, target in tests:
+        ds = det.detect(s.image, budget_ms=budget_ms)
+        ms.append(det.last_stats.ms)
+        if target is not None:
+            n_pos[target] += 1
+        got = set()
+        for d in ds:
+            obj = gid_obj.get(d.label)
+            cx, cy = d.center
+            ok = False
+            if obj == target and target is not None:
+                x, y, w, h = s.objects[0].bbox
+                ok = x <= cx <= x + w and y <= cy <= y + h
+            if ok:
+                got.add(obj)
+            else:
+                fp += 1
+        for o in got:
+            hits[o] += 1
+    texture: dict[int, float] = {}
+    for gid, obj in gid_obj.items():
+        m = det.models.get(gid)
+        if m is not None and m.templates:
+            texture[obj] = max(texture.get(obj, 0.0), m.n_keypoints / len(m.templates))
+    textured = {o for o, v in texture.items() if v >= TEXTURED_KEYPOINTS}
+    n_imgs = len(tests)
+    pos_textured = sum(v for o, v in n_pos.items() if o in textured)
+    pos_total = sum(n_pos.values())
+    pos_detectable = sum(v for o, v in n_pos.items() if o in detectable)
+    return {
+        "detection_pct": round(100.0 * sum(hits.values()) / max(pos_total, 1), 2),
+        "detection_pct_objects_with_detector": round(
+            100.0 * sum(hits.values()) / max(pos_detectable, 1), 2),
+        "detection_pct_textured_objects": round(
+            100.0 * sum(hits[o] for o in textured) / max(pos_textured, 1), 2),
+        "textured_objects": len(textured),
+        "false_positive_pct": round(100.0 * fp / max(n_imgs * max(len(detectable), 1), 1), 3),
+        "false_positives": fp,
+        "test_images": n_imgs,
+        "objects_with_detector": len(detectable),
+        "ms_per_frame_mean": round(float(np.mean(ms)), 1) if ms else 0.0,
+        "ms_per_frame_p95": round(float(np.percentile(ms, 95)), 1) if ms else 0.0,
+        "per_object_hits": {str(o): f"{hits[o]}/{n_pos[o]}" for o in learned},
+    }
+
+
+def _run_pipeline(kind, learn_scenes, tests, learned, views, config, p, min_members,
+                  methods, progress):
+    grouper = FragmentGrouper()
+    labels: dict[int, list[int]] = {}
+    ok = strict = 0
+    ms = []
+    it = learn_scenes
+    if progress:
+        from tqdm import tqdm
+
+        it = tqdm(learn_scenes, desc=f"learning ({kind})", unit="frame", leave=False)
+    for k, (s, _target) in enumerate(it):
+        t0 = time.perf_counter()
+        frags = extract_objects(s.image, p, config=config) if kind == "full" else [
+            _oracle_fragment(s)]
+        gids = grouper.partial_fit(frags, f"learn{k}")
+        ms.append((time.perf_counter() - t0) * 1000.0)
+        best_iou, best_strict = 0.0, False
+        for f, gid in zip(frags, gids, strict=True):
+            lab, iou, rec, prec = _label_fragment(f.mask, s)
+            labels.setdefault(gid, []).append(lab)
+            if lab == s.objects[0].label:
+                best_iou = max(best_iou, iou)
+                best_strict |= rec >= 0.75 and prec >= 0.9
+        ok += best_iou >= 0.5
+        strict += best_strict
+    res = {
+        "extraction_iou50_pct": round(100.0 * ok / len(learn_scenes), 2),
+        "extraction_whole_nothing_else_pct": round(100.0 * strict / len(learn_scenes), 2),
+        "ms_per_frame_extract_and_group": round(float(np.mean(ms)), 1),
+    }
+    gm, big = _group_metrics(grouper, labels, set(learned), min_members)
+    res["grouping"] = gm
+    res["detectors"] = {}
+    dets = {}
+    for method in methods:
+        det, gid_obj = _train_detectors(grouper, big, method)
+        res["detectors"][method] = _evaluate(det, gid_obj, tests, learned)
+        dets[method] = (det, gid_obj)
+    return res, grouper, labels, dets
+
+
+def _one_core():
+    try:
+        cpus = sorted(os.sched_getaffinity(0))
+        os.sched_setaffinity(0, {cpus[-1]})
+        return cpus
+    except (AttributeError, OSError):
+        return None
+
+
+def _scale_test(views, n_scale, pool_objs, bg_test, rng, methods, progress) -> dict:
+    objs = [int(v) for v in rng.choice(np.arange(1, 101), n_scale, replace=False)]
+    rest = [o for o in range(1, 101) if o not in objs] or objs
+    tests = []
+    for o in objs:
+        a = int(rng.choice(TEST_ANGLES))
+        tests.append((_scene(views, bg_test[int(rng.integers(len(bg_test)))], o, a, rest, rng),
+                      o))
+    out = {"objects": n_scale, "test_images": len(tests), "budget_ms": 33.0}
+    old_threads = cv2.getNumThreads()
+    cpus = _one_core()
+    cv2.setNumThreads(1)
+    try:
+        for method in methods:
+            det = KeypointDetector(method, budget_ms=33.0, threads=1)
+            for o in objs:
+                pairs = [views(o, a) for a in LEARN_ANGLES]
+                det.add(train_object(o, [c for c, _ in pairs], [m for _, m in pairs],
+                                     method=method))
+            gid_obj = {o: o for o in objs}
+            det.detect(tests[0][0].image)  # warm-up (index build)
+            budget = _evaluate(det, gid_obj, tests, objs, budget_ms=33.0)
+            ms, cpu = [], []
+            within = cpu_within = 0
+            for s, _ in tests:
+                det.detect(s.image, budget_ms=33.0)
+                ms.append(det.last_stats.ms)
+                within += det.last_stats.ms <= 33.0 + 1.0
+            free = _evaluate(det, gid_obj, tests, objs, budget_ms=None)
+            for s, _ in tests:  # the work of a full search, in CPU time of the one core
+                det.detect(s.image, budget_ms=None)
+                cpu.append(det.last_stats.cpu_ms)
+                cpu_within += det.last_stats.cpu_ms <= 33.0
+            out[method] = {
+                "templates": sum(len(m.templates) for m in det.models.values()),
+                "cpu_ms_per_frame_full_search_mean": round(float(np.mean(cpu)), 1),
+                "cpu_ms_per_frame_full_search_p95": round(float(np.percentile(cpu, 95)), 1),
+                "frames_full_search_within_33ms_cpu_pct": round(
+                    100.0 * cpu_within / len(tests), 1),
+                "ms_per_frame_mean": round(float(np.mean(ms)), 1),
+                "ms_per_frame_p95": round(float(np.percentile(ms, 95)), 1),
+                "frames_within_budget_pct": round(100.0 * within / len(tests), 1),
+                "detection_pct_33ms": budget["detection_pct"],
+                "false_positive_pct_33ms": budget["false_positive_pct"],
+                "detection_pct_no_budget": free["detection_pct"],
+                "ms_per_frame_no_budget": free["ms_per_frame_mean"],
+            }
+            det.close()
+    finally:
+        cv2.setNumThreads(old_threads)
+        if cpus:
+            os.sched_setaffinity(0, set(cpus))
+    return out
+
+
+def _gallery(path: Path, grouper, labels, det_pair, tests, n_groups=8, per_group=10,
+             title: str = ""):
+    rows = []
+    big = sorted(grouper.groups_, key=len, reverse=True)[:n_groups]
+    cell = 64
+    for g in big:
+        row = np.zeros((cell, cell * per_group, 3), np.uint8)
+        step = max(1, len(g.members) // per_group)
+        for k, m in enumerate(g.members[::step][:per_group]):
+            c = m.crop.copy()
+            c[~m.mask] = 0
+            s = cell / max(c.shape[:2])
+            c = cv2.resize(c, (max(1, int(c.shape[1] * s)), max(1, int(c.shape[0] * s))))
+            row[: c.shape[0], k * cell : k * cell + c.shape[1]] = c
+        rows.append(row)
+    panel = np.vstack(rows) if rows else np.zeros((cell, cell * per_group, 3), np.uint8)
+    det, _ = det_pair
+    shots = []
+    for s, _ in tests[:: max(1, len(tests) // 6)][:6]:
+        shots.append(cv2.resize(draw_detections(s.image, det.detect(s.image, budget_ms=None)),
+                                (320, 240)))
+    while len(shots) < 6:
+        shots.append(np.zeros((240, 320, 3), np.uint8))
+    det_panel = np.vstack([np.hstack(shots[:3]), np.hstack(shots[3:])])
+    w = max(panel.shape[1], det_panel.shape[1])
+    pad = lambda a: np.pad(a, ((0, 0), (0, w - a.shape[1]), (0, 0)))  # noqa: E731
+    head = np.full((22, w, 3), 255, np.uint8)
+    cv2.putText(head, title, (4, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
+    img = np.vstack([head, pad(panel), np.full((8, w, 3), 255, np.uint8), pad(det_panel)])
+    cv2.imwrite(str(path), cv2.cvtColor(img, cv2.COLOR_RGB2BGR))
+
+
+def run_objects_bench(coil, backgrounds, n_objects: int = 20, n_scale: int = 50,
+                      seed: int = 0, config: str = "default", p: float = 0.4,
+                      out="bench/results", min_members: int = 5, n_negatives: int = 100,
+                      methods=("sift", "orb"), progress: bool = True) -> dict:
+    """Run the whole benchmark; write ``objects.md``, ``objects.json`` and
+    ``objects_gallery.png`` to ``out``; return the results (with a ``summary`` line)."""
+    t_start = time.perf_counter()
+    rng = np.random.default_rng(seed)
+    cv2.setRNGSeed(seed)  # RANSAC; FLANN's randomised trees
+    views = _Views(coil)
+    bgs = []
+    for root in backgrounds:
+        bgs.extend(list_backgrounds(root))
+    order = rng.permutation(len(bgs))
+    bgs = [bgs[i] for i in order]
+    bg_learn, bg_test = bgs[: len(bgs) // 2], bgs[len(bgs) // 2 :]
+    all_objs = rng.permutation(np.arange(1, 101))
+    learned = [int(v) for v in all_objs[:n_objects]]
+    pool = [int(v) for v in all_objs[n_objects:]]
+    learn_scenes, tests = [], []
+    for o in learned:
+        for a in LEARN_ANGLES:
+            learn_scenes.append((_scene(views, bg_learn[int(rng.integers(len(bg_learn)))], o,
+                                        a, pool, rng), o))
+    for o in learned:
+        for a in TEST_ANGLES:
+            tests.append((_scene(views, bg_test[int(rng.integers(len(bg_test)))], o, a, pool,
+                                 rng), o))
+    for _ in range(n_negatives):
+        tests.append((_scene(views, bg_test[int(rng.integers(len(bg_test)))], None, 0, pool,
+                             rng), None))
+    results: dict = {
+        "protocol": {
+            "seed": seed, "learned_objects": learned, "learn_views": LEARN_ANGLES,
+            "test_views": TEST_ANGLES, "learning_scenes": len(learn_scenes),
+            "test_scenes": len(tests), "negative_scenes": n_negatives,
+            "config": config, "p": p, "min_members": min_members,
+            "backgrounds": [str(b) for b in backgrounds], "frame": [320, 240],
+        }
+    }
+    full, grouper, labels, dets = _run_pipeline("full", learn_scenes, tests, learned, views,
+                                                config, p, min_members, methods, progress)
+    results["full"] = full
+    oracle, ogrouper, olabels, odets = _run_pipeline("oracle", learn_scenes, tests, learned,
+                                                     views, config, p, min_members, methods,
+                                                     progress)
+    results["oracle_extraction"] = oracle
+    results["frame_budget"] = _scale_test(views, n_scale, pool, bg_test,
+                                          np.random.default_rng(seed + 1), methods, progress)
+    results["machine"] = {"cpus": os.cpu_count(), "python": platform.python_version(),
+                          "opencv": cv2.__version__,
+                          "load_avg": [round(v, 2) for v in os.getloadavg()]}
+    results["seconds"] = round(time.perf_counter() - t_start, 1)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    # the gallery shows the full pipeline when it learned something, else the oracle one
+    use_full = full["grouping"]["objects_with_detector_group"] > 0
+    g_src = (grouper, labels, dets) if use_full else (ogrouper, olabels, odets)
+    results["gallery"] = "full pipeline" if use_full else "oracle extraction"
+    _gallery(out / "objects_gallery.png", g_src[0], g_src[1], g_src[2][methods[0]], tests,
+             title=f"{results['gallery']}: largest groups (top), {methods[0]} detections on "
+             "held-out views (bottom)")
+    (out / "objects.json").write_text(json.dumps(results, indent=2))
+    (out / "objects.md").write_text(_markdown(results, methods))
+    f, o = results["full"], results["oracle_extraction"]
+    m0 = methods[0]
+    results["summary"] = (
+        f"extraction {f['extraction_iou50_pct']} % (thesis 82), right group "
+        f"{f['grouping']['right_group_pct']} % / oracle {o['grouping']['right_group_pct']} % "
+        f"(thesis 96), {m0} detection {f['detectors'][m0]['detection_pct']} % / oracle "
+        f"{o['detectors'][m0]['detection_pct']} % (thesis 90.3), false positives "
+        f"{f['detectors'][m0]['false_positive_pct']} % / "
+        f"{o['detectors'][m0]['false_positive_pct']} % (thesis 0.5); see {out / 'objects.md'}"
+    )
+    return results
+
+
+def _markdown(r: dict, methods) -> str:
+    pr = r["protocol"]
+    lines = [
+        "# Object learning benchmark (`curiosa bench objects`)",
+        "",
+        "COIL-100 views composited onto SOD/ECSSD photographs (away from their salient "
+        "object) with 1–2 other COIL objects as distractors; 320 x 240 frames. Protocol and "
+        "definitions: `curiosa/objects_bench.py` docstring.",
+        "",
+        f"- seed {pr['seed']}, {len(pr['learned_objects'])} learned objects "
+        f"({pr['learning_scenes']} learning scenes, views every 20°), {pr['test_scenes']} test "
+        f"scenes (held-out views 10°+40°k, other backgrounds; {pr['negative_scenes']} without "
+        f"any learned object); perception config `{pr['config']}`, p = {pr['p']}; a detector "
+        f"per group with >= {pr['min_members']} fragments.",
+        f"- machine: {r['machine']}; total {r['seconds']} s.",
+        "",
+        "| measure | thesis | full pipeline | oracle extraction |",
+        "|---|---:|---:|---:|",
+    ]
+    f, o = r["full"], r["oracle_extraction"]
+    lines.append(f"| correct extraction, IoU >= 0.5 (% of learning images) | 82 | "
+                 f"{f['extraction_iou50_pct']} | (100) |")
+    lines.append(f"| correct extraction, whole & nothing else (%) | 82 | "
+                 f"{f['extraction_whole_nothing_else_pct']} | (100) |")
+    lines.append(f"| fragments in the right group (%) | 96 | {f['grouping']['right_group_pct']} "
+                 f"| {o['grouping']['right_group_pct']} |")
+    lines.append(f"| groups / groups with >= N members | – | {f['grouping']['groups']} / "
+                 f"{f['grouping']['groups_with_min_members']} | {o['grouping']['groups']} / "
+                 f"{o['grouping']['groups_with_min_members']} |")
+    lines.append(f"| learned objects with a detector | – | "
+                 f"{f['grouping']['objects_with_detector_group']} | "
+                 f"{o['grouping']['objects_with_detector_group']} |")
+    lines.append(f"| ms per frame, extraction + grouping | – | "
+                 f"{f['ms_per_frame_extract_and_group']} | "
+                 f"{o['ms_per_frame_extract_and_group']} |")
+    for m in methods:
+        fd, od = f["detectors"][m], o["detectors"][m]
+        thesis = "90.3 (SURF)"
+        key = "detection_pct_objects_with_detector"
+        fa, oa = fd[key], od[key]
+        lines.append(f"| {m}: detection on held-out views (%) [objects with a detector] | "
+                     f"{thesis} | {fd['detection_pct']} [{fa}] | {od['detection_pct']} [{oa}] |")
+        lines.append(f"| {m}: detection, textured objects only (>= {TEXTURED_KEYPOINTS} "
+                     f"keypoints per template; count) | 90.3 (SURF) | "
+                     f"{fd['detection_pct_textured_objects']} ({fd['textured_objects']}) | "
+                     f"{od['detection_pct_textured_objects']} ({od['textured_objects']}) |")
+        lines.append(f"| {m}: false positives (% of image x object pairs) | 0.5 | "
+                     f"{fd['false_positive_pct']} | {od['false_positive_pct']} |")
+        lines.append(f"| {m}: ms per frame, detection (2 threads, no budget) | – | "
+                     f"{fd['ms_per_frame_mean']} | {od['ms_per_frame_mean']} |")
+    fb = r["frame_budget"]
+    lines += [
+        "",
+        f"## {fb['objects']} learned objects, one core, 33 ms frame budget",
+        "",
+        f"{fb['test_images']} test frames (one held-out view per object, cluttered). "
+        "Detectors trained from the 18 learning views' true cut-outs.",
+        "",
+        "Wall-clock times depend on what else the machine runs (see the load average "
+        "above); the CPU time of a full search (every candidate verified, one thread, "
+        "`cv2.setNumThreads(1)`, process pinned to one core) is the work one core does "
+        "per frame.",
+        "",
+        "| method | templates | CPU ms/frame, full search (mean / p95) | full searches "
+        "<= 33 ms CPU (%) | wall ms/frame in budget mode (mean / p95) | frames within "
+        "budget, wall (%) | detection in 33 ms budget (%) | false pos. (%) | detection, "
+        "full search (%) |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for m in methods:
+        b = fb[m]
+        lines.append(f"| {m} | {b['templates']} | {b['cpu_ms_per_frame_full_search_mean']} / "
+                     f"{b['cpu_ms_per_frame_full_search_p95']} | "
+                     f"{b['frames_full_search_within_33ms_cpu_pct']} | "
+                     f"{b['ms_per_frame_mean']} / {b['ms_per_frame_p95']} | "
+                     f"{b['frames_within_budget_pct']} | "
+                     f"{b['detection_pct_33ms']} | {b['false_positive_pct_33ms']} | "
+                     f"{b['detection_pct_no_budget']} |")
+    lines += ["", "Per-object hits (full pipeline, first method): "
+              + ", ".join(f"{k}: {v}" for k, v in
+                          f["detectors"][methods[0]]["per_object_hits"].items()),
+              "", f"Gallery ({r.get('gallery', '')}): ", "",
+              "![gallery](objects_gallery.png)", "",
+              "Re-run: `curiosa bench objects` (add `--quick` for a 5-object check).", ""]
+    return "\n".join(lines)

@@ -1,0 +1,154 @@
+"""The on-line learning loop (Fig. 9) through the library and the ``learn-objects`` CLI."""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+
+import cv2
+import numpy as np
+import pytest
+from objects_support import STREAM, scene, view
+
+from curiosa.learning import ObjectLearner, write_gallery
+from curiosa.memory import Memory
+from curiosa.scenes import compose
+
+
+def _plain_frames() -> list[tuple[str, np.ndarray, int]]:
+    """Objects 1 then 19 turning on a plain table (salient), five views each."""
+    rng = np.random.default_rng(0)
+    out = []
+    for o in (1, 19):
+        for a in STREAM:
+            bg = np.full((240, 320, 3), (150, 140, 130), np.uint8)
+            bg = np.clip(bg + rng.normal(0, 4, bg.shape), 0, 255).astype(np.uint8)
+            s = compose(bg, np.zeros((240, 320), bool), [(o, *view(o, a))], rng, [110])
+            out.append((f"obj{o:02d}_{a:03d}", s.image, o))
+    return out
+
+
+@pytest.fixture(scope="module")
+def frames():
+    return _plain_frames()
+
+
+def _group_of(mem: Memory, image_id: str) -> int:
+    (row,) = [r for r in mem.fragment_rows() if r["image_id"] == image_id]
+    return row["group_id"]
+
+
+def test_learner_learns_then_detects_in_clutter(tmp_path, frames):
+    path = tmp_path / "robot.mem"
+    with Memory(path) as mem:
+        learner = ObjectLearner(mem, min_members=3)
+        trained = []
+        for fid, img, _ in frames:
+            res = learner.step(img, fid)
+            trained += res.trained
+        g1, g19 = _group_of(mem, "obj01_000"), _group_of(mem, "obj19_000")
+        assert g1 != g19
+        assert {g1, g19} <= set(trained) and len(learner.detector) >= 2
+        sizes = {g["id"]: g["n_members"] for g in mem.groups()}
+        assert sizes[g1] == 5 and sizes[g19] == 5
+        # on a cluttered photograph, next to another object, where extraction alone
+        # would not isolate it: found directly in the frame by its detector
+        s = scene(1, 30, 16, 0, seed=4)
+        res = learner.step(s.image, "clutter1")
+        hit = [d for d in res.detections if d.label == g1]
+        assert hit
+        x, y, w, h = s.objects[0].bbox
+        cx, cy = hit[0].center
+        assert x <= cx <= x + w and y <= cy <= y + h
+        obs = mem.observations("detection")
+        assert obs[-1]["image_id"] == "clutter1" and obs[-1]["data"]["group_id"] == g1
+        page = write_gallery(mem, tmp_path / "gallery")
+    html = (tmp_path / "gallery" / "index.html").read_text()
+    assert page.endswith("index.html")
+    thumbs = re.findall(r'src="(groups/[^"]+\.png)"', html)
+    assert len(thumbs) >= 10 and all((tmp_path / "gallery" / t).exists() for t in thumbs)
+    # reopened: detectors come back from the memory
+    with Memory(path) as mem:
+        learner = ObjectLearner(mem, min_members=3)
+        assert len(learner.detector) >= 2
+        s = scene(19, 30, None, 1, seed=8)
+        assert any(d.label == g19 for d in learner.detector.detect(s.image, budget_ms=None))
+
+
+def run(*args):
+    return subprocess.run([sys.executable, "-m", "curiosa", *args], capture_output=True,
+                          text=True, timeout=300)
+
+
+def test_cli_images_then_continue(tmp_path, frames):
+    folder = tmp_path / "frames"
+    folder.mkdir()
+    for fid, img, _ in frames[:7]:
+        cv2.imwrite(str(folder / f"{fid}.png"), cv2.cvtColor(img, cv2.COLOR_RGB2BGR))
+    mem, gallery = tmp_path / "m.mem", tmp_path / "g"
+    p = run("learn-objects", "--images", str(folder), "--memory", str(mem), "--out",
+            str(gallery), "--min-members", "3", "-q")
+    assert p.returncode == 0, p.stderr
+    assert "7 new frame(s)" in p.stdout and "1 object detector(s)" in p.stdout
+    assert (gallery / "index.html").exists() and list((gallery / "groups").glob("*.png"))
+    for fid, img, _ in frames[7:]:
+        cv2.imwrite(str(folder / f"{fid}.png"), cv2.cvtColor(img, cv2.COLOR_RGB2BGR))
+    p = run("learn-objects", "--images", str(folder), "--memory", str(mem), "--out",
+            str(gallery), "--min-members", "3", "-q")
+    assert p.returncode == 0, p.stderr
+    assert "3 new frame(s) (7 already in memory)" in p.stdout
+    assert "2 object detector(s)" in p.stdout
+    with Memory(mem) as m:
+        assert m.n_steps == 10
+
+
+def test_cli_video(tmp_path, frames):
+    video = tmp_path / "turntable.avi"
+    wr = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"MJPG"), 10, (320, 240))
+    assert wr.isOpened()
+    for _, img, _ in frames[:5]:
+        wr.write(cv2.cvtColor(img, cv2.COLOR_RGB2BGR))
+    wr.release()
+    mem = tmp_path / "v.mem"
+    p = run("learn-objects", "--video", str(video), "--memory", str(mem), "--min-members",
+            "3", "-q")
+    assert p.returncode == 0, p.stderr
+    assert "5 new frame(s)" in p.stdout
+    assert (tmp_path / "v.mem.gallery" / "index.html").exists()
+    with Memory(mem) as m:
+        assert m.has_image("turntable.avi#000004")
+
+
+def test_cli_errors(tmp_path):
+    p = run("learn-objects", "--memory", str(tmp_path / "m.mem"))
+    assert p.returncode == 2 and "exactly one of" in p.stderr
+    notes = tmp_path / "notes.txt"
+    notes.write_text("do not overwrite me")
+    p = run("learn-objects", "--images", str(tmp_path), "--memory", str(notes))
+    assert p.returncode == 2 and "not a curiosa memory" in p.stderr
+    assert notes.read_text() == "do not overwrite me"
+    assert "objects" in run("bench", "--help").stdout
+
+
+def test_cascade_hook_is_called_with_fragments_and_negatives(tmp_path, frames, monkeypatch):
+    import curiosa.learning as learning
+
+    calls = []
+
+    class FakeCascade:
+        def to_xml_string(self):
+            return "<opencv_storage/>"
+
+    def fake_train(fragments, masks, negatives, **params):
+        calls.append((len(fragments), len(masks), len(negatives or [])))
+        return FakeCascade()
+
+    monkeypatch.setattr(learning, "cascade_trainer", lambda: fake_train)
+    with Memory(tmp_path / "c.mem") as mem:
+        learner = ObjectLearner(mem, min_members=3, cascade=True)
+        for fid, img, _ in frames[:3]:
+            learner.step(img, fid)
+        assert calls and calls[0][0] == calls[0][1] == 3 and calls[0][2] == 3
+        kinds = {d["kind"] for d in mem.detectors()}
+        assert kinds == {"keypoints-sift", "cascade-opencv-xml"}
