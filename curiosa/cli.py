@@ -45,7 +45,11 @@ _register_all()
 def main() -> None:
     """Entry point: run the app, turning curiosa's own errors into one clear line."""
     try:
-        app(standalone_mode=False)
+        # Outside standalone mode click returns (rather than raises) the code of a
+        # typer.Exit; pass it on.
+        code = app(standalone_mode=False)
+        if isinstance(code, int) and code != 0:
+            sys.exit(code)
     except CuriosaError as exc:
         typer.secho(f"error: {exc}", fg=typer.colors.RED, err=True)
         sys.exit(2)

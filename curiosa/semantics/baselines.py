@@ -1,0 +1,159 @@
+"""Baselines a user might try instead of evolving beliefs (issue 5), on the same features.
+
+Both describe a subject the way :class:`~.learner.WordLearner` does (each feature gets at
+most one word; a word is said when its features cover at least its learned share of the
+subject's area, thresholds fitted on the training observations), so only the way
+features are linked to words differs.
+
+- :class:`CooccurrenceBaseline` — cross-situational learning by counting: the feature
+  space is quantised (k-means codebook over all training features); for every code and
+  word, the area of that code seen with the word; a code names the word with the highest
+  ``P(code | word) / P(code)`` (association above chance), if that ratio exceeds 1.
+- :class:`CentroidBaseline` — nearest centroid per word: the centroid of a word is the
+  area-weighted mean of every feature observed with it; each feature takes the nearest
+  centroid.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .classifier import GaussianWords
+from .core import Corpus, Observation, check_features, check_words
+
+__all__ = ["CooccurrenceBaseline", "CentroidBaseline"]
+
+
+class _Base:
+    def __init__(self, seed: int = 0) -> None:
+        self.seed = seed
+        self.observations_: list[Observation] = []
+
+    def observe(self, features, utterances, weights=None):
+        dim = self.observations_[0].features.shape[1] if self.observations_ else None
+        x, w = check_features(features, weights, dim)
+        self.observations_.append(Observation(x, check_words(utterances), w))
+        return self
+
+    def _label(self, X: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
+    def _fit_thresholds(self, c: Corpus) -> None:
+        lab = self._label(c.X)
+        self._clf = GaussianWords(min_share=0.01, learn_thresholds=True)
+        self._clf.n_words_ = c.n_words
+        sh = self._clf.shares(lab, c.w, c.obs, len(c.observations))
+        self._clf.fit_thresholds(sh[c.tagged], c.U[c.tagged])
+
+    def describe(self, features, weights=None) -> list[tuple[str, float]]:
+        x, w = check_features(features, weights)
+        lab = self._label(x)
+        w = w / w.sum()
+        sh = self._clf.shares(lab, w, np.zeros(len(x), dtype=np.int64), 1)
+        said = self._clf.said(sh)[0]
+        return [(self.words_[k], float(sh[0, k])) for k in np.flatnonzero(said)]
+
+
+class CooccurrenceBaseline(_Base):
+    """Cross-situational co-occurrence counting over a k-means colour codebook.
+
+    Parameters
+    ----------
+    n_codes : int
+        Codebook size (capped by the number of training features).
+    """
+
+    def __init__(self, n_codes: int = 48, seed: int = 0) -> None:
+        super().__init__(seed)
+        self.n_codes = n_codes
+
+    def fit(self):
+        from sklearn.cluster import KMeans
+
+        c = Corpus(self.observations_)
+        self.words_ = c.words
+        k = int(min(self.n_codes, len(c.X)))
+        km = KMeans(n_clusters=k, n_init=3, random_state=self.seed).fit(c.X, sample_weight=c.w)
+        self._km = km
+        code = km.labels_
+        cnt = np.zeros((k, c.n_words))
+        np.add.at(cnt, code, c.w[:, None] * c.allowed)
+        p_code_word = cnt / np.maximum(cnt.sum(axis=0, keepdims=True), 1e-12)
+        p_code = np.bincount(code, c.w, minlength=k) / c.w.sum()
+        ratio = p_code_word / np.maximum(p_code[:, None], 1e-12)
+        best = np.argmax(ratio, axis=1)
+        self.code_word_ = np.where(ratio[np.arange(k), best] > 1.0, best, -1)
+        self._fit_thresholds(c)
+        return self
+
+    def _label(self, X):
+        return self.code_word_[self._km.predict(np.asarray(X, dtype=float))]
+
+
+class CentroidBaseline(_Base):
+    """Nearest centroid per word (centroid = area-weighted mean of the features seen with
+    the word)."""
+
+    def fit(self):
+        c = Corpus(self.observations_)
+        self.words_ = c.words
+        wa = c.w[:, None] * c.allowed
+        self.centroids_ = (wa.T @ c.X) / np.maximum(wa.sum(axis=0), 1e-12)[:, None]
+        self._fit_thresholds(c)
+        return self
+
+    def _label(self, X):
+        X = np.asarray(X, dtype=float)
+        d = np.linalg.norm(X[:, None, :] - self.centroids_[None], axis=2)
+        return np.argmin(d, axis=1)
+
+
+# Hand-made CIELAB prototypes of the seven colour words (not learned; for the oracle).
+COLOUR_PROTOTYPES = {
+    "black": (15.0, 0.0, 0.0),
+    "gray": (45.0, 0.0, 0.0),
+    "white": (72.0, 0.0, 0.0),
+    "red": (40.0, 55.0, 35.0),
+    "green": (45.0, -40.0, 25.0),
+    "blue": (35.0, 5.0, -40.0),
+    "yellow": (60.0, -5.0, 62.0),
+}
+
+
+class PrototypeOracle(_Base):
+    """Not a learner: the belief a person would write down by hand. Each training
+    feature goes to the nearest hand-made prototype among the words said with it (if
+    within ``radius`` ΔE); the same classifier and learned area shares as the learner
+    then describe. It shows how far the features and tags allow any belief to go."""
+
+    def __init__(self, radius: float = 25.0, prototypes=None, seed: int = 0) -> None:
+        super().__init__(seed)
+        self.radius = radius
+        self.prototypes = dict(prototypes or COLOUR_PROTOTYPES)
+
+    def fit(self):
+        from .beliefs import BeliefProblem
+
+        c = Corpus(self.observations_)
+        self.words_ = c.words
+        protos = np.array([self.prototypes[w] for w in c.words], dtype=float)
+        d = np.linalg.norm(c.X[:, None] - protos[None], axis=2)
+        d[~c.allowed] = np.inf
+        near = np.argmin(d, axis=1)
+        a = np.where(d.min(axis=1) < self.radius, near, -1)
+        prob = BeliefProblem(c, GaussianWords(min_share=0.01, reject=None,
+                                              learn_thresholds=True), proximity=20.0)
+        a = prob.repair(a, np.random.default_rng(self.seed))
+        _, self._fitted = prob.describe_all(a)
+        return self
+
+    def _label(self, X):
+        return self._fitted.predict(np.asarray(X, dtype=float))[0]
+
+    def describe(self, features, weights=None):
+        x, w = check_features(features, weights)
+        lab = self._label(x)
+        w = w / w.sum()
+        sh = self._fitted.shares(lab, w, np.zeros(len(x), dtype=np.int64), 1)
+        said = self._fitted.said(sh)[0]
+        return [(self.words_[k], float(sh[0, k])) for k in np.flatnonzero(said)]

@@ -1,0 +1,218 @@
+"""Coherent belief generation and belief evolution (thesis §4.3.2–4.3.3, Appendix C).
+
+A genome is an *assignment* (see :mod:`curiosa.semantics.core`): the word index claiming
+each feature, or -1. Representing a belief this way makes the invariant of Eq. 25 (no
+feature in two interpretations) hold by construction; :class:`~.core.Belief` checks it
+again whenever a belief is materialised.
+
+- :meth:`BeliefProblem.random_genome` is Algorithm 5: utterances in random order; the
+  first feature of X(u) is, among the unassigned features observed with u, the one
+  farthest from every feature already assigned; then u repeatedly takes the remaining
+  feature observed with it that is nearest to X(u), keeping it with probability
+  ``1 - dst`` where dst is its mean distance to X(u) normalised to 0..1 (proximity); a
+  feature looked at is removed from the pool whether kept or not. Finally *coherence*:
+  every observation where u was said keeps at least one of its features in X(u)
+  (:meth:`BeliefProblem.repair`).
+- Normalisation of dst: ``proximity=None`` (thesis) divides by the largest distance
+  between any two features; a number divides by that fixed scale and clips at 1 (default
+  config: features farther than ``proximity`` from X(u) never join it).
+- Fitness (§4.3.3.2): train :class:`~.classifier.GaussianWords` on the belief, describe
+  every observation, ``v_q = |U_m ∪ U_Bq| - |U_m ∩ U_Bq|`` (Eq. 26), fitness = mean over
+  observations of ``1 / (1 + v_q)``.
+- Crossover (§4.3.3.4): one point over the ordered list of interpretations; a feature
+  claimed by both parents' halves goes to one of the two words at random (repair), then
+  coherence is restored.
+- Mutation (§4.3.3.5): X(u) is rebuilt from ``I_aux`` (features seen with u and held by no
+  other interpretation): a random member seeds it, the others join by proximity as in
+  Algorithm 5. Strength s mutates ``round(s)`` words.
+"""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+
+from ..evolution import Problem
+from . import _kernels
+from .classifier import GaussianWords
+from .core import Corpus
+
+__all__ = ["BeliefProblem", "pairwise_distances"]
+
+
+def pairwise_distances(X: np.ndarray) -> np.ndarray:
+    """Euclidean distance matrix (float32)."""
+    X = np.asarray(X, dtype=np.float64)
+    sq = np.sum(X * X, axis=1)
+    d2 = np.maximum(sq[:, None] + sq[None, :] - 2.0 * X @ X.T, 0.0)
+    return np.sqrt(d2).astype(np.float32)
+
+
+class BeliefProblem(Problem[np.ndarray]):
+    """Beliefs about a :class:`~.core.Corpus` as a problem for :func:`~curiosa.evolution.evolve`.
+
+    Parameters
+    ----------
+    corpus : Corpus
+    classifier : GaussianWords
+        Template of the fitness classifier (its parameters are used, it is refitted).
+    proximity : float or None
+        Distance normalisation of the proximity rule (None = largest pairwise distance).
+    seed_weighted : bool
+        Default config: the first feature of X(u) in Algorithm 5 and the seed of a
+        mutation are drawn among the candidates with probability proportional to
+        weight x specificity^spec_power (:meth:`_specificity`) instead of the farthest
+        feature (thesis) or a uniform draw.
+    spec_power : float
+        Sharpness of the specificity weighting.
+    shared_pool : bool
+        True (thesis): a feature looked at by one word and rejected leaves the pool of
+        every word; False: each word has its own pool.
+    """
+
+    def __init__(
+        self,
+        corpus: Corpus,
+        classifier: GaussianWords,
+        proximity: float | None = None,
+        seed_weighted: bool = False,
+        spec_power: float = 4.0,
+        shared_pool: bool = True,
+    ) -> None:
+        self.shared_pool = shared_pool
+        self.spec_power = spec_power
+        self.c = corpus
+        self.clf = classifier
+        self.D = pairwise_distances(corpus.X)
+        self.scale = float(self.D.max()) if proximity is None else float(proximity)
+        if self.scale <= 0:
+            self.scale = 1.0
+        self.seed_weighted = seed_weighted
+        self.specificity = self._specificity() if seed_weighted else None
+        self.eligible = corpus.allowed.any(axis=1)
+        self.K = corpus.n_words
+        self.N = corpus.n_features
+        self.Q = len(corpus.observations)
+
+    def _specificity(self) -> np.ndarray:
+        """(N, K): share of the (weight of the) features around each feature that were
+        observed with each word — a cross-situational cue: the neighbourhood of a blue
+        patch was seen almost only with "blue", that of a white patch with every word."""
+        bw = self.scale / 2.0
+        kern = np.exp(-0.5 * (self.D.astype(np.float64) / bw) ** 2) * self.c.w[None, :]
+        num = kern @ self.c.allowed.astype(np.float64)
+        return num / np.maximum(kern.sum(axis=1, keepdims=True), 1e-300)
+
+    def _seed_probs(self, cand: np.ndarray, k: int) -> np.ndarray | None:
+        p = self.c.w[cand] * (self.specificity[cand, k] ** self.spec_power + 1e-9)
+        tot = p.sum()
+        return p / tot if tot > 0 else None
+
+    # ------------------------------------------------------------------ generation
+    def random_genome(self, rng: np.random.Generator) -> np.ndarray:
+        """Algorithm 5 (coherent belief generation), then coherence repair."""
+        spec = self.specificity if self.specificity is not None else np.zeros((1, 1))
+        a = _kernels.generate(
+            self.D, self.c.allowed, self.eligible, self.c.w, spec, float(self.spec_power),
+            self.scale, bool(self.shared_pool), bool(self.seed_weighted),
+            int(rng.integers(0, 2**31 - 1)),
+        )
+        return self.repair(a, rng)
+
+    # ------------------------------------------------------------------ coherence
+    def repair(self, a: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """Make every observation where u was said hold at least one feature in X(u).
+
+        Takes the observation's unassigned feature nearest to X(u) (random when X(u) is
+        empty); when all are taken, one whose word keeps another feature there."""
+        c = self.c
+        K = self.K
+        a = a.copy()
+        ok = a >= 0
+        cnt = np.bincount(c.obs[ok] * K + a[ok], minlength=self.Q * K).reshape(self.Q, K)
+        missing = np.argwhere(c.U & (cnt == 0))
+        if missing.size == 0:
+            return a
+        for q, k in missing[rng.permutation(len(missing))]:
+            s, e = c.starts[q], c.starts[q + 1]
+            if cnt[q, k] > 0:
+                continue
+            seg = np.arange(s, e)
+            members = np.flatnonzero(a == k)
+            free = seg[a[seg] < 0]
+            if free.size == 0:
+                # steal from a word that keeps another feature in this observation
+                own = a[seg]
+                free = seg[cnt[q, own] > 1]
+                if free.size == 0:
+                    continue
+            if members.size:
+                dist = self.D[np.ix_(free, members)].mean(axis=1)
+                f = int(free[np.argmin(dist)])
+            else:
+                f = int(rng.choice(free))
+            old = a[f]
+            if old >= 0:
+                cnt[q, old] -= 1
+            a[f] = k
+            cnt[q, k] += 1
+        return a
+
+    # ------------------------------------------------------------------ fitness
+    def describe_all(self, a: np.ndarray) -> tuple[np.ndarray, GaussianWords]:
+        """(Q, K) bool words the belief's classifier says about every observation."""
+        clf = copy.copy(self.clf)
+        clf.fit(self.c.X, a, self.K, self.c.w)
+        lab, _ = clf.predict(self.c.X)
+        sh = clf.shares(lab, self.c.w, self.c.obs, self.Q)
+        if clf.learn_thresholds:
+            tg = self.c.tagged
+            clf.fit_thresholds(sh[tg], self.c.U[tg])
+        return clf.said(sh), clf
+
+    def fitness(self, genome: np.ndarray) -> float:
+        said, _ = self.describe_all(genome)
+        t = self.c.tagged
+        v = np.sum(said[t] ^ self.c.U[t], axis=1)  # Eq. 26
+        return float(np.mean(1.0 / (1.0 + v)))
+
+    # ------------------------------------------------------------------ operators
+    def crossover(self, a: np.ndarray, b: np.ndarray, rng: np.random.Generator):
+        K = self.K
+        if K < 2:
+            return a.copy(), b.copy()
+        cut = int(rng.integers(1, K))
+        out = []
+        for p1, p2 in ((a, b), (b, a)):
+            child = np.full(self.N, -1, dtype=np.int64)
+            head = (p1 >= 0) & (p1 < cut)
+            tail = p2 >= cut
+            child[head] = p1[head]
+            child[tail & ~head] = p2[tail & ~head]
+            both = np.flatnonzero(head & tail)  # repair: one owner, chosen at random
+            if both.size:
+                pick = rng.random(both.size) < 0.5
+                child[both] = np.where(pick, p1[both], p2[both])
+            out.append(self.repair(child, rng))
+        return out[0], out[1]
+
+    def mutate(self, genome: np.ndarray, rng: np.random.Generator, strength: float):
+        a = genome.copy()
+        n_words = int(min(self.K, max(1, round(strength))))
+        for k in rng.choice(self.K, size=n_words, replace=False):
+            aux = self.c.allowed[:, k] & ((a == -1) | (a == k))
+            a[a == k] = -1
+            cand = np.flatnonzero(aux)
+            if cand.size == 0:
+                continue
+            if self.seed_weighted:
+                seed_f = int(rng.choice(cand, p=self._seed_probs(cand, int(k))))
+            else:
+                seed_f = int(rng.choice(cand))
+            _kernels.grow(a, int(k), aux, seed_f, self.D, self.scale,
+                          int(rng.integers(0, 2**31 - 1)))
+        return self.repair(a, rng)
+
+    def key(self, genome: np.ndarray):
+        return genome.tobytes()

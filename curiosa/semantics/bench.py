@@ -1,0 +1,311 @@
+"""``curiosa learn-words`` / ``curiosa bench semantics``: every colour-naming experiment.
+
+:func:`run` computes (on the 38 tagged COIL-100 training objects):
+
+1. exact-set accuracy and per-word precision / recall by repeated 5-fold
+   cross-validation, for the learner (configs ``default`` and ``thesis``) and the
+   baselines (co-occurrence counting, nearest centroid), colour words and warm / cool /
+   neutral;
+2. how impertinent features are kept from producing words, measured: every feature names
+   its word (thesis), a fixed 5 % area share, learned per-word shares, learned shares +
+   reject option;
+3. the learning curve of Fig. 38 (learner and nearest-centroid baseline);
+4. fit time of the 38 objects on one core (BLAS limited to one thread);
+5. the WCS chart named by the learners fitted on all 38 objects (Fig. 36);
+6. descriptions of the untagged objects (``tags-excluded.csv``: never scored).
+
+Results go to ``OUT/semantics.json``, ``OUT/semantics.md``, ``OUT/semantics_curve.png``,
+``OUT/semantics_wcs.png``.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import platform
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from .baselines import CentroidBaseline, CooccurrenceBaseline, PrototypeOracle
+from .coil import default_coil_dir, object_features
+from .experiments import CoilData, cross_validate, learning_curve, plot_learning_curve, wcs_chart
+from .learner import WordLearner
+
+TARGETS = {
+    "colour_exact": 0.91,
+    "curve_1": 0.38,
+    "curve_6": 0.80,
+    "temperature_exact": 0.96,
+    "fit_38_seconds": 10.0,
+}
+
+
+def _learner(config: str = "default", **kw) -> Callable[[int], WordLearner]:
+    return lambda seed=0: WordLearner(config, seed=seed, **kw)
+
+
+def run(
+    out: str | Path,
+    *,
+    runs: int = 10,
+    folds: int = 5,
+    repeats: int = 5,
+    exposures: int = 13,
+    quick: bool = False,
+    coil_dir: str | Path | None = None,
+    log: Callable[[str], None] = print,
+) -> tuple[dict, dict[str, WordLearner]]:
+    """Run the experiments; returns (results, {"colour": learner, "temperature": ...})
+    fitted on all tagged objects."""
+    from threadpoolctl import threadpool_limits
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    if quick:
+        runs, repeats, exposures = min(runs, 2), 1, min(exposures, 6)
+    t_all = time.perf_counter()
+    with threadpool_limits(1):
+        data = CoilData.load(coil_dir)
+        log(f"features of {len(data.objects)} objects in {data.seconds:.1f} s")
+        res: dict = {
+            "protocol": {
+                "objects": len(data.objects),
+                "folds": folds,
+                "repeats": repeats,
+                "curve_runs": runs,
+                "exposures": exposures,
+                "features_per_object": float(
+                    np.mean([len(v[0]) for v in data.features.values()])
+                ),
+                "feature_seconds": data.seconds,
+                "machine": platform.processor() or platform.machine(),
+            },
+            "targets": TARGETS,
+        }
+        models = {
+            "learner (default)": lambda: _learner("default")(0),
+            "learner (thesis)": lambda: _learner("thesis")(0),
+            "co-occurrence counting": lambda: CooccurrenceBaseline(),
+            "nearest centroid": lambda: CentroidBaseline(),
+        }
+        models["hand-made belief (oracle, not a learner)"] = lambda: PrototypeOracle()
+        cv: dict = {"colour": {}, "temperature": {}}
+        for task in ("colour", "temperature"):
+            for name, mk in models.items():
+                if task == "temperature" and name.startswith("hand-made"):
+                    continue
+                if task == "temperature" and name == "learner (thesis)" and quick:
+                    continue
+                r = cross_validate(mk, data, task, folds, repeats)
+                cv[task][name] = r
+                log(f"{task:11s} {name:24s} exact {100 * r['exact']:.1f} %"
+                    f"  fit {r['fit_seconds']:.2f} s")
+        res["cv"] = cv
+        variants = {
+            "every feature names its word (thesis rule)": dict(
+                learn_thresholds=False, min_share=0.0, reject=None
+            ),
+            "fixed 5 % area share": dict(learn_thresholds=False, min_share=0.05, reject=None),
+            "learned per-word area share (default)": dict(),
+            "learned share + reject option (p = 0.999)": dict(reject=0.999),
+        }
+        imp = {}
+        for name, kw in variants.items():
+            r = cross_validate(lambda kw=kw: WordLearner(seed=0, **kw), data, "colour", folds,
+                               repeats)
+            imp[name] = {"exact": r["exact"], "exact_sd": r["exact_sd"],
+                         "per_word": r["per_word"]}
+            log(f"impertinent: {name:45s} {100 * r['exact']:.1f} %")
+        res["impertinent"] = imp
+        curves = {}
+        for name, mk in {
+            "learner (default)": _learner("default"),
+            "nearest centroid": lambda seed=0: CentroidBaseline(),
+        }.items():
+            curves[name] = learning_curve(mk, data, exposures, runs)
+            c = curves[name]
+            log(f"curve {name}: " + " ".join(f"{100 * m:.0f}" for m in c["mean"]))
+        res["curve"] = curves
+        plot_learning_curve(curves, out / "semantics_curve.png")
+        final: dict[str, WordLearner] = {}
+        timing = {}
+        for task in ("colour", "temperature"):
+            best = math.inf
+            for _ in range(1 if quick else 3):
+                wl = WordLearner("default", seed=0)
+                for o in data.objects:
+                    x, w = data.features[o.number]
+                    wl.observe(x, o.words(task), w)
+                t0 = time.perf_counter()
+                wl.fit()
+                best = min(best, time.perf_counter() - t0)
+            final[task] = wl
+            timing[task] = {"fit_seconds": best, "fitness": wl.fitness_,
+                            "generations": len(wl.history_) - 1,
+                            "evaluations": wl.evaluations_}
+            log(f"fit {task} on {len(data.objects)} objects: {best:.2f} s (one core)")
+        for name, mk in (("co-occurrence counting", CooccurrenceBaseline),
+                         ("nearest centroid", CentroidBaseline)):
+            m = mk()
+            for o in data.objects:
+                x, w = data.features[o.number]
+                m.observe(x, o.colours, w)
+            t0 = time.perf_counter()
+            m.fit()
+            timing[name] = {"fit_seconds": time.perf_counter() - t0}
+        res["timing"] = timing
+        res["history"] = final["colour"].history_
+        _, names = wcs_chart(
+            {"colour words": final["colour"], "warm / cool / neutral": final["temperature"]},
+            out / "semantics_wcs.png",
+        )
+        res["wcs"] = {}
+        for k, v in names.items():
+            u, cnt = np.unique([n or "-" for n in v], return_counts=True)
+            res["wcs"][k] = {str(a): int(b) for a, b in zip(u, cnt, strict=True)}
+        res["untagged"] = _describe_untagged(final, coil_dir)
+        res["meanings"] = {w: final["colour"].meaning(w) for w in final["colour"].words_}
+        res["questions"] = [q.text for q in final["colour"].questions()]
+    res["seconds"] = time.perf_counter() - t_all
+    (out / "semantics.json").write_text(json.dumps(res, indent=1, default=_json_default))
+    (out / "semantics.md").write_text(markdown(res))
+    return res, final
+
+
+def _json_default(o):
+    if isinstance(o, (np.integer,)):
+        return int(o)
+    if isinstance(o, (np.floating,)):
+        return float(o)
+    if isinstance(o, set):
+        return sorted(o)
+    raise TypeError(type(o))
+
+
+def _describe_untagged(final: dict[str, WordLearner], coil_dir=None) -> list[dict]:
+    d = Path(coil_dir) if coil_dir is not None else default_coil_dir()
+    f = d / "tags-excluded.csv"
+    if not f.is_file():
+        return []
+    out = []
+    with f.open(newline="") as fh:
+        for row in csv.DictReader(fh):
+            num = int(row["object"])
+            try:
+                x, w = object_features(num, coil_dir=d)
+            except Exception:  # noqa: BLE001 - a missing view is not fatal here
+                continue
+            out.append({
+                "object": num,
+                "why not tagged": row.get("why not tagged", ""),
+                "colour": [t for t, _ in final["colour"].describe(x, w)],
+                "temperature": [t for t, _ in final["temperature"].describe(x, w)],
+            })
+    return out
+
+
+def _pct(x: float) -> str:
+    return "–" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{100 * x:.1f} %"
+
+
+def markdown(res: dict) -> str:
+    """The human-readable report."""
+    p = res["protocol"]
+    L = ["# Word-meaning learning: colour names on COIL-100 (thesis §4.6.1)", ""]
+    L += [
+        f"{p['objects']} tagged training objects (`tags-train.csv`), 12 views each "
+        f"(every 30°), {p['features_per_object']:.1f} colour features per object on average; "
+        f"accuracy by {p['repeats']} × {p['folds']}-fold cross-validation over objects "
+        "(the held-out test objects are not available to this run). "
+        "Exact = the object's set of words equals its tags. Produced by "
+        "`curiosa bench semantics`.",
+        "",
+        "## Exact-set accuracy",
+        "",
+        "| model | colour words | warm / cool / neutral | fit (s, per fold) |",
+        "| --- | --- | --- | --- |",
+    ]
+    cv = res["cv"]
+    for name in cv["colour"]:
+        c = cv["colour"][name]
+        t = cv["temperature"].get(name)
+        L.append(
+            f"| {name} | {_pct(c['exact'])} ± {100 * c['exact_sd']:.1f} | "
+            f"{_pct(t['exact']) + ' ± ' + format(100 * t['exact_sd'], '.1f') if t else '–'} | "
+            f"{c['fit_seconds']:.2f} |"
+        )
+    L += ["", "The hand-made belief gives every feature to the nearest of seven CIELAB "
+          "prototypes written by hand among the words said with it; it bounds what these "
+          "features, tags and description rule allow, whatever the search.", ""]
+    L += ["", f"Thesis: 91 % (colours), 96 % (temperature). Targets: "
+          f"{_pct(TARGETS['colour_exact'])}, {_pct(TARGETS['temperature_exact'])}.", ""]
+    L += ["## Per-word precision / recall (colour words, cross-validation)", "",
+          "| word | support | " + " | ".join(cv["colour"]) + " |",
+          "| --- | --- | " + " | ".join("---" for _ in cv["colour"]) + " |"]
+    words = list(next(iter(cv["colour"].values()))["per_word"])
+    for w in words:
+        cells = []
+        for name in cv["colour"]:
+            pw = cv["colour"][name]["per_word"][w]
+            cells.append(f"{_pct(pw['precision'])} / {_pct(pw['recall'])}")
+        sup = next(iter(cv["colour"].values()))["per_word"][w]["support"]
+        L.append(f"| {w} | {sup} | " + " | ".join(cells) + " |")
+    L += ["", "## Keeping impertinent features from producing words", "",
+          "Same learner, only the description rule changes (colour words, "
+          "cross-validation):", "", "| rule | exact |", "| --- | --- |"]
+    for name, r in res["impertinent"].items():
+        L.append(f"| {name} | {_pct(r['exact'])} ± {100 * r['exact_sd']:.1f} |")
+    L += ["", "## Learning curve (Fig. 38)", "",
+          f"{p['curve_runs']} runs; each run splits the objects in half (pool / test); "
+          "n exposures = objects drawn from the pool until every colour is seen n times "
+          "(capped by the pool: black and gray tag two objects each, so about one per "
+          "pool).", "", "![learning curve](semantics_curve.png)", "",
+          "| exposures | " + " | ".join(res["curve"]) + " | objects used |",
+          "| --- | " + " | ".join("---" for _ in res["curve"]) + " | --- |"]
+    first = next(iter(res["curve"].values()))
+    for i, e in enumerate(first["exposures"]):
+        cells = [
+            f"{100 * c['mean'][i]:.1f} ± {100 * c['sd'][i]:.1f}" for c in res["curve"].values()
+        ]
+        L.append(f"| {e} | " + " | ".join(cells) + f" | {first['train_size'][i]:.1f} |")
+    L += ["", "Thesis: 38 % after one exposure, ~80 % after 5–6, towards 90 % at 13.", ""]
+    tm = res["timing"]
+    L += ["## Fit time (38 objects, one core)", "", "| model | seconds |", "| --- | --- |"]
+    for name, t in tm.items():
+        L.append(f"| {name} | {t['fit_seconds']:.2f} |")
+    L += ["", f"Target: < {TARGETS['fit_38_seconds']:.0f} s.", "",
+          "## World Color Survey chart (Fig. 36)", "", "![WCS](semantics_wcs.png)", ""]
+    for k, v in res["wcs"].items():
+        L.append(f"- {k}: " + ", ".join(f"{a} {b}" for a, b in sorted(v.items())))
+    L += ["", "## Targets", "", "| target | reached | goal |", "| --- | --- | --- |"]
+    d = cv["colour"]["learner (default)"]["exact"]
+    c = res["curve"]["learner (default)"]["mean"]
+    tmp = cv["temperature"]["learner (default)"]["exact"]
+    rows = [
+        ("colour exact-set", d, TARGETS["colour_exact"]),
+        ("after 1 exposure", c[0], TARGETS["curve_1"]),
+        ("after 6 exposures", c[5] if len(c) > 5 else float("nan"), TARGETS["curve_6"]),
+        ("warm / cool / neutral", tmp, TARGETS["temperature_exact"]),
+    ]
+    for name, v, g in rows:
+        L.append(f"| {name} | {_pct(v)} | ≥ {_pct(g)} |")
+    L.append(f"| fit 38 objects | {tm['colour']['fit_seconds']:.2f} s | < 10 s |")
+    L += ["", "## Untagged objects described (not scored)", "",
+          "| object | why not tagged | colour words | temperature |", "| --- | --- | --- | --- |"]
+    for u in res["untagged"]:
+        L.append(f"| {u['object']} | {u['why not tagged']} | {' '.join(u['colour'])} | "
+                 f"{' '.join(u['temperature'])} |")
+    L += ["", "## What the learner would ask", ""]
+    L += [f"- {q}" for q in res["questions"]] or ["- nothing"]
+    errs = cv["colour"]["learner (default)"]["errors"]
+    L += ["", "## Cross-validation errors of the default learner (first repeat)", "",
+          "| object | tags | said |", "| --- | --- | --- |"]
+    L += [f"| {o} | {' '.join(t)} | {' '.join(s) or '(nothing)'} |" for o, t, s in errs]
+    L += ["", "Several sensors at once (§4.5, generated scenes): see "
+          "[semantics_sensors.md](semantics_sensors.md).", "",
+          f"Total run time {res['seconds']:.0f} s.", ""]
+    return "\n".join(L)

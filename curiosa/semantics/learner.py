@@ -1,0 +1,572 @@
+"""``WordLearner``: learning what words mean from observations (thesis ch. 4).
+
+scikit-learn style: parameters in ``__init__``, learned state in attributes with a
+trailing underscore (``words_``, ``belief_``, ``classifier_``, ``fitness_``,
+``history_``, ``ambiguous_``, ``fit_seconds_``).
+
+Two configurations (spec §11):
+
+- ``"thesis"``: Algorithm 5 as printed (one shared pool, distances normalised by the
+  largest distance between features, the farthest-feature seed), every feature naming
+  its most probable word (no reject option, no area share), Algorithm 4 on pairs only.
+- ``"default"``: proximity measured on a fixed scale (features farther than
+  ``proximity`` = 20 ΔE from X(u) never join it); one pool of candidate features per
+  word (a feature one word turned down can still be claimed by another); seeds of
+  interpretations drawn by area x cross-situational specificity (how much of the
+  feature's neighbourhood was seen with the word); a word is said when the features it
+  wins cover at least a per-word share of the subject's area, learned with the belief
+  (margin-maximising threshold); singleton utterance sets count as disambiguating. The
+  reject option and a kernel-density classifier are available (``reject``,
+  ``classifier="kernel"``) but measured no better on COIL-100 (see
+  ``bench/results/semantics.md``, ``curiosa bench semantics``).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import ParameterError
+from ..evolution import GAConfig, Generation, evolve
+from .beliefs import BeliefProblem
+from .classifier import GaussianWords, KernelWords, classifier_from_dict
+from .core import (
+    Belief,
+    Corpus,
+    Observation,
+    ObservationError,
+    WordError,
+    check_features,
+    check_words,
+    detect_ambiguity,
+)
+
+__all__ = ["WordLearner", "Question", "LEARNER_CONFIGS"]
+
+FORMAT = "curiosa.WordLearner/1"
+
+LEARNER_CONFIGS: dict[str, dict] = {
+    "thesis": dict(
+        proximity=None,
+        seed_weighted=False,
+        reject=None,
+        min_share=0.0,
+        var_floor=16.0,
+        singletons=False,
+        learn_thresholds=False,
+        shared_pool=True,
+        classifier="gaussian",
+        bandwidth=6.0,
+    ),
+    "default": dict(
+        proximity=20.0,
+        seed_weighted=True,
+        reject=None,
+        min_share=0.01,
+        var_floor=16.0,
+        singletons=True,
+        learn_thresholds=True,
+        shared_pool=False,
+        classifier="gaussian",
+        bandwidth=6.0,
+    ),
+}
+
+
+@dataclass(frozen=True)
+class Question:
+    """Something the learner wants to ask the tutor, and why.
+
+    Attributes
+    ----------
+    kind : {"ambiguous", "uncertain", "unused"}
+        ``ambiguous``: Algorithm 4 could not tell these words apart; ``uncertain``: a
+        feature of a past observation is classified with a low posterior; ``unused``: a
+        word the best belief never says where the tutor did.
+    words : tuple of str
+    text : str
+        The sentence to say.
+    observation : int or None
+        Index of the observation concerned (for ``uncertain``).
+    score : float
+        Urgency in [0, 1] (questions are sorted by it, highest first).
+    """
+
+    kind: str
+    words: tuple[str, ...]
+    text: str
+    observation: int | None = None
+    score: float = 1.0
+
+
+def _quote_list(words: Sequence[str]) -> str:
+    q = [f"'{w}'" for w in words]
+    if len(q) == 1:
+        return q[0]
+    return ", ".join(q[:-1]) + " and " + q[-1]
+
+
+class WordLearner:
+    """Learns word meanings by evolving beliefs (thesis §4.3).
+
+    Parameters
+    ----------
+    config : {"default", "thesis"}
+        Base parameter set; any parameter given explicitly overrides it.
+    population, generations, elite, crossover_rate, mutation_rate, saturation, patience
+        Genetic algorithm (see :class:`curiosa.evolution.GAConfig`).
+    proximity : float or None
+        Scale of the proximity rule in feature units (None = largest feature distance).
+    seed_weighted : bool
+        Area-weighted seeds of interpretations (default config).
+    reject : float or None
+        Reject quantile of the classifier (None = never reject).
+    min_share : float
+        Share of an observation's area a word must cover to be said.
+    var_floor : float
+        Smallest per-dimension variance of a word's Gaussian.
+    singletons : bool
+        Algorithm 4 extension: a one-word utterance set disambiguates its word.
+    learn_thresholds : bool
+        Learn per word the area share above which it is said (default config).
+    classifier : {"gaussian", "kernel"}
+        Fitness classifier: Gaussian naive Bayes (thesis) or a kernel density per word
+        (:class:`~.classifier.KernelWords`).
+    bandwidth : float
+        Kernel width of the ``"kernel"`` classifier (feature units).
+    shared_pool : bool
+        Algorithm 5 as printed: a feature looked at by one word and rejected is lost to
+        every word (thesis); False keeps one pool per word (default).
+    uncertain : float
+        Posterior below which a feature is "uncertain" (robot-to-human questions, §4.4).
+    seed : int
+        Seed of every random choice; same seed and data give the same result.
+
+    Examples
+    --------
+    >>> wl = WordLearner(generations=10, seed=0)
+    >>> _ = wl.observe([[80, 0, 0], [20, 0, 0]], ["white", "black"])
+    >>> _ = wl.observe([[80, 1, 1]], ["white"])
+    >>> _ = wl.fit()
+    >>> [w for w, _ in wl.describe([[82, 0, 0]])]
+    ['white']
+    """
+
+    def __init__(
+        self,
+        config: str = "default",
+        *,
+        population: int = 30,
+        generations: int = 40,
+        elite: int = 1,
+        crossover_rate: float = 0.8,
+        mutation_rate: float = 0.3,
+        saturation: float = 0.5,
+        patience: int | None = 12,
+        proximity: float | None | str = "config",
+        seed_weighted: bool | None = None,
+        reject: float | None | str = "config",
+        min_share: float | None = None,
+        var_floor: float | None = None,
+        singletons: bool | None = None,
+        learn_thresholds: bool | None = None,
+        shared_pool: bool | None = None,
+        classifier: str | None = None,
+        bandwidth: float | None = None,
+        uncertain: float = 0.6,
+        seed: int = 0,
+    ) -> None:
+        self.config = config
+        self.population = population
+        self.generations = generations
+        self.elite = elite
+        self.crossover_rate = crossover_rate
+        self.mutation_rate = mutation_rate
+        self.saturation = saturation
+        self.patience = patience
+        self.proximity = proximity
+        self.seed_weighted = seed_weighted
+        self.reject = reject
+        self.min_share = min_share
+        self.var_floor = var_floor
+        self.singletons = singletons
+        self.learn_thresholds = learn_thresholds
+        self.shared_pool = shared_pool
+        self.classifier = classifier
+        self.bandwidth = bandwidth
+        self.uncertain = uncertain
+        self.seed = seed
+        self.observations_: list[Observation] = []
+
+    # ------------------------------------------------------------------ parameters
+    def get_params(self) -> dict:
+        keys = [
+            "config", "population", "generations", "elite", "crossover_rate",
+            "mutation_rate", "saturation", "patience", "proximity", "seed_weighted",
+            "reject", "min_share", "var_floor", "singletons", "learn_thresholds", "shared_pool",
+            "classifier", "bandwidth", "uncertain", "seed",
+        ]
+        return {k: getattr(self, k) for k in keys}
+
+    def _resolved(self) -> dict:
+        if self.config not in LEARNER_CONFIGS:
+            raise ParameterError(
+                f"unknown learner config {self.config!r}; choose from {sorted(LEARNER_CONFIGS)}"
+            )
+        p = dict(LEARNER_CONFIGS[self.config])
+        for k in (
+            "seed_weighted", "min_share", "var_floor", "singletons", "learn_thresholds",
+            "shared_pool", "classifier", "bandwidth",
+        ):
+            if getattr(self, k) is not None:
+                p[k] = getattr(self, k)
+        for k in ("proximity", "reject"):
+            if getattr(self, k) != "config":
+                p[k] = getattr(self, k)
+        if p["reject"] is not None and not 0.0 < p["reject"] < 1.0:
+            raise ParameterError(f"reject must be in (0, 1) or None, got {p['reject']!r}")
+        if not 0.0 <= p["min_share"] < 1.0:
+            raise ParameterError(f"min_share must be in [0, 1), got {p['min_share']!r}")
+        if p["proximity"] is not None and p["proximity"] <= 0:
+            raise ParameterError(f"proximity must be > 0 or None, got {p['proximity']!r}")
+        return p
+
+    def _ga_config(self) -> GAConfig:
+        return GAConfig(
+            population=self.population,
+            generations=self.generations,
+            elite=self.elite,
+            crossover_rate=self.crossover_rate,
+            mutation_rate=self.mutation_rate,
+            saturation=self.saturation,
+            patience=self.patience,
+            target=1.0,
+        )
+
+    # ------------------------------------------------------------------ data
+    @property
+    def dim_(self) -> int | None:
+        return self.observations_[0].features.shape[1] if self.observations_ else None
+
+    @property
+    def heard_(self) -> list[str]:
+        """Every word the tutor ever said, sorted."""
+        return sorted({u for o in self.observations_ for u in o.utterances})
+
+    def observe(self, features, utterances: Iterable[str], weights=None) -> WordLearner:
+        """Record an observation: ``features`` (n, d) seen while the tutor said
+        ``utterances``. Nothing is learned until :meth:`fit`.
+
+        Parameters
+        ----------
+        features : (n, d) array-like
+            One row per feature (e.g. CIELAB mean of a segment).
+        utterances : iterable of str
+            The words said (non-empty, each a non-empty string).
+        weights : (n,) array-like, optional
+            Area (or any importance) of each feature; default 1 each.
+
+        Raises
+        ------
+        ObservationError, WordError
+            Malformed input; the learner is left unchanged.
+        """
+        x, w = check_features(features, weights, self.dim_)
+        words = check_words(utterances)
+        self.observations_.append(Observation(x, words, w))
+        return self
+
+    # ------------------------------------------------------------------ learning
+    def fit(self, callback: Callable[[Generation], bool | None] | None = None) -> WordLearner:
+        """Search the belief that best explains every observation (Eq. 24).
+
+        Runs Algorithm 4 (ambiguity), then the GA of §4.3.3 seeded with ``seed``; a
+        previous best belief, when there is one, joins the first generation (warm start).
+        """
+        p = self._resolved()
+        if not self.observations_:
+            raise ObservationError("no observation to learn from: call observe() first")
+        t0 = time.perf_counter()
+        corpus = Corpus(self.observations_)
+        clf_kw = dict(reject=p["reject"], min_share=p["min_share"], var_floor=p["var_floor"],
+                      learn_thresholds=p["learn_thresholds"])
+        if p["classifier"] == "kernel":
+            clf = KernelWords(**clf_kw, bandwidth=p["bandwidth"])
+        else:
+            clf = GaussianWords(**clf_kw)
+        problem = BeliefProblem(
+            corpus, clf, p["proximity"], p["seed_weighted"], shared_pool=p["shared_pool"]
+        )
+        initial = []
+        prev = getattr(self, "assignment_", None)
+        if prev is not None and getattr(self, "words_", None) is not None:
+            initial.append(self._carry_over(prev, self.words_, corpus, problem))
+        rng = np.random.default_rng(self.seed)
+        res = evolve(problem, self._ga_config(), seed=rng, initial=initial, callback=callback)
+        best = res.best
+        said, fitted = problem.describe_all(best)
+        self.words_ = list(corpus.words)
+        self.assignment_ = best
+        self.belief_ = Belief.from_assignment(best, self.words_)
+        self.classifier_ = fitted
+        self.fitness_ = float(res.best_fitness)
+        self.history_ = res.history_dicts()
+        self.evaluations_ = int(res.evaluations)
+        self.disambiguated_, self.ambiguous_ = detect_ambiguity(
+            [o.utterances for o in self.observations_], singletons=p["singletons"]
+        )
+        self.train_said_ = said
+        self.n_fit_observations_ = len(self.observations_)
+        self.fit_seconds_ = time.perf_counter() - t0
+        return self
+
+    @staticmethod
+    def _carry_over(prev, prev_words, corpus: Corpus, problem: BeliefProblem) -> np.ndarray:
+        index = {w: k for k, w in enumerate(corpus.words)}
+        remap = np.array([index.get(w, -1) for w in prev_words] + [-1], dtype=np.int64)
+        a = np.full(corpus.n_features, -1, dtype=np.int64)
+        n = min(len(prev), corpus.n_features)
+        a[:n] = remap[np.asarray(prev[:n])]
+        held = np.flatnonzero(a >= 0)
+        a[held[~corpus.allowed[held, a[held]]]] = -1  # only words said with the feature
+        return problem.repair(a, np.random.default_rng(0))
+
+    def _check_fitted(self) -> None:
+        if getattr(self, "classifier_", None) is None:
+            raise ObservationError("this WordLearner is not fitted yet: call fit() first")
+
+    # ------------------------------------------------------------------ use
+    def describe(self, features, weights=None) -> list[tuple[str, float]]:
+        """Words for a new subject, with confidences, most confident first.
+
+        Each feature is classified; a word is said when the features it wins cover at
+        least ``min_share`` of the weight. Its confidence is the weight-averaged posterior
+        of those features times the share they cover, in [0, 1].
+        """
+        self._check_fitted()
+        x, w = check_features(features, weights, self.dim_)
+        lab, post = self.classifier_.predict(x)
+        w = w / w.sum()
+        sh = self.classifier_.shares(lab, w, np.zeros(len(x), dtype=np.int64), 1)[0]
+        said = self.classifier_.said(sh)
+        out = []
+        for k in np.flatnonzero(said):
+            m = lab == k
+            conf = float(np.sum(post[m] * w[m]) / np.sum(w[m]))
+            out.append((self.words_[k], round(conf * float(min(1.0, sh[k] / 0.5)), 4)))
+        out.sort(key=lambda t: (-t[1], t[0]))
+        return out
+
+    def classify(self, features) -> list[tuple[str | None, float]]:
+        """(word or None when rejected, posterior) for each feature."""
+        self._check_fitted()
+        x, _ = check_features(features, None, self.dim_)
+        lab, post = self.classifier_.predict(x)
+        return [
+            (self.words_[k] if k >= 0 else None, float(p))
+            for k, p in zip(lab, post, strict=True)
+        ]
+
+    def meaning(self, word: str) -> dict:
+        """What the learner believes ``word`` means: mean, standard deviation and the
+        number of features of its interpretation.
+
+        Raises
+        ------
+        WordError
+            If the word was never heard (or is not a string).
+        """
+        self._check_fitted()
+        w = self._known(word)
+        k = self.words_.index(w)
+        return {
+            "word": w,
+            "mean": self.classifier_.means_[k].tolist(),
+            "std": np.sqrt(self.classifier_.vars_[k]).tolist(),
+            "n_features": len(self.belief_[w].features),
+        }
+
+    def _known(self, word: object) -> str:
+        (w,) = check_words([word])
+        known = self.words_ if getattr(self, "words_", None) else self.heard_
+        if w not in known:
+            raise WordError(
+                f"unknown word {w!r}: the tutor never said it (known: {', '.join(known)})"
+            )
+        return w
+
+    def questions(self, max_uncertain: int = 3) -> list[Question]:
+        """What the learner would ask the tutor, most urgent first (§4.3.2, §4.4).
+
+        - words Algorithm 4 cannot disambiguate, grouped with the words they always
+          co-occur with: "I cannot tell what is 'round' and what 'rectangular'. Please
+          show me other round objects.";
+        - words the tutor used but the best belief never says (nothing learned for them);
+        - past observations whose largest features are classified with a posterior below
+          ``uncertain`` ("I am unsure about observation 4: is it 'white' or 'gray'?").
+        """
+        self._check_fitted()
+        qs: list[Question] = []
+        amb = sorted(self.ambiguous_)
+        done: set[str] = set()
+        for w in amb:
+            if w in done:
+                continue
+            group = sorted(
+                {
+                    u
+                    for o in self.observations_
+                    if w in o.utterances
+                    for u in o.utterances
+                    if u in self.ambiguous_
+                }
+            )
+            done |= set(group)
+            if len(group) > 1:
+                head = "I cannot tell what is " + " and what ".join(f"'{g}'" for g in group)
+                text = f"{head}. Please show me other {group[0]} objects."
+            else:
+                text = f"I am not sure what '{w}' means. Please show me other {w} objects."
+            qs.append(Question("ambiguous", tuple(group), text, None, 1.0))
+        said_any = self.train_said_.any(axis=0)
+        for k, w in enumerate(self.words_):
+            if not said_any[k] and w not in done:
+                qs.append(
+                    Question(
+                        "unused",
+                        (w,),
+                        f"I have not understood what '{w}' means. "
+                        f"Please show me more {w} objects.",
+                        None,
+                        0.9,
+                    )
+                )
+        unc = []
+        for q, o in enumerate(self.observations_):
+            lab, post = self.classifier_.predict(o.features)
+            w = o.weights / o.weights.sum()
+            big = w >= 0.1
+            if not big.any():
+                continue
+            i = int(np.flatnonzero(big)[np.argmin(post[big])])
+            if post[i] < self.uncertain:
+                ll, _ = self.classifier_._scores(o.features[i : i + 1])
+                top2 = np.argsort(-ll[0])[:2]
+                cands = tuple(self.words_[k] for k in top2 if np.isfinite(ll[0, k]))
+                text = (
+                    f"I am unsure about a part of observation {q}: is it "
+                    + " or ".join(f"'{c}'" for c in cands)
+                    + "?"
+                )
+                unc.append(Question("uncertain", cands, text, q, float(1.0 - post[i]) * 0.8))
+        unc.sort(key=lambda x: -x.score)
+        qs.extend(unc[:max_uncertain])
+        qs.sort(key=lambda x: -x.score)
+        return qs
+
+    def correct(self, features, words: Iterable[str], weights=None, refit: bool = True):
+        """The tutor corrects a description (§4.4): ``words`` are the right words for
+        ``features``. Becomes a new observation; the search is run again from the
+        current best belief.
+
+        Raises
+        ------
+        WordError
+            A word the learner has never heard (teach new words with :meth:`observe`),
+            or malformed words. ObservationError for malformed features. In every case
+            nothing learned changes.
+        """
+        self._check_fitted()
+        x, w = check_features(features, weights, self.dim_)
+        ws = check_words(words)
+        for u in ws:
+            self._known(u)
+        self.observations_.append(Observation(x, ws, w))
+        if refit:
+            try:
+                self.fit()
+            except Exception:
+                self.observations_.pop()
+                raise
+        return self
+
+    # ------------------------------------------------------------------ persistence
+    def to_dict(self) -> dict:
+        d = {
+            "format": FORMAT,
+            "params": self.get_params(),
+            "observations": [o.to_dict() for o in self.observations_],
+        }
+        if getattr(self, "classifier_", None) is not None:
+            d["state"] = {
+                "words": self.words_,
+                "assignment": self.assignment_.tolist(),
+                "classifier": self.classifier_.to_dict(),
+                "fitness": self.fitness_,
+                "history": self.history_,
+                "evaluations": self.evaluations_,
+                "disambiguated": sorted(self.disambiguated_),
+                "ambiguous": sorted(self.ambiguous_),
+                "train_said": self.train_said_.astype(int).tolist(),
+                "n_fit_observations": self.n_fit_observations_,
+                "fit_seconds": self.fit_seconds_,
+            }
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> WordLearner:
+        if not isinstance(d, dict) or d.get("format") != FORMAT:
+            raise ObservationError(f"not a saved WordLearner (expected format {FORMAT!r})")
+        wl = cls(**d["params"])
+        wl.observations_ = [Observation.from_dict(o) for o in d["observations"]]
+        st = d.get("state")
+        if st:
+            wl.words_ = list(st["words"])
+            wl.assignment_ = np.array(st["assignment"], dtype=np.int64)
+            wl.belief_ = Belief.from_assignment(wl.assignment_, wl.words_)
+            wl.classifier_ = classifier_from_dict(st["classifier"])
+            wl.fitness_ = float(st["fitness"])
+            wl.history_ = st["history"]
+            wl.evaluations_ = int(st["evaluations"])
+            wl.disambiguated_ = set(st["disambiguated"])
+            wl.ambiguous_ = set(st["ambiguous"])
+            wl.train_said_ = np.array(st["train_said"], dtype=bool).reshape(
+                -1, len(wl.words_)
+            )
+            wl.n_fit_observations_ = int(st["n_fit_observations"])
+            wl.fit_seconds_ = float(st["fit_seconds"])
+        return wl
+
+    def to_bytes(self) -> bytes:
+        """JSON (UTF-8) of parameters, observations and learned state."""
+        return json.dumps(self.to_dict(), separators=(",", ":")).encode("utf-8")
+
+    @classmethod
+    def from_bytes(cls, data: bytes) -> WordLearner:
+        try:
+            d = json.loads(data.decode("utf-8"))
+        except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+            raise ObservationError(f"not a saved WordLearner: {exc}") from None
+        return cls.from_dict(d)
+
+    def save(self, path: str | Path) -> Path:
+        p = Path(path)
+        p.parent.mkdir(parents=True, exist_ok=True)
+        p.write_bytes(self.to_bytes())
+        return p
+
+    @classmethod
+    def load(cls, path: str | Path) -> WordLearner:
+        p = Path(path)
+        if not p.is_file():
+            raise ObservationError(f"no saved WordLearner at {p}")
+        return cls.from_bytes(p.read_bytes())
+
+    def __repr__(self) -> str:
+        state = f", {len(self.words_)} words" if getattr(self, "words_", None) else ""
+        return f"WordLearner(config={self.config!r}, seed={self.seed}{state})"

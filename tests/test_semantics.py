@@ -1,0 +1,269 @@
+"""Word-meaning learning (thesis ch. 4): beliefs, Algorithms 4 and 5, GA, WordLearner."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from semantics_support import PROTOS, make_object, make_world
+
+from curiosa.errors import CuriosaError
+from curiosa.semantics import (
+    Belief,
+    BeliefProblem,
+    Corpus,
+    GaussianWords,
+    Interpretation,
+    Observation,
+    ObservationError,
+    WordError,
+    WordLearner,
+    detect_ambiguity,
+)
+from curiosa.semantics.core import check_features
+
+FAST = dict(population=16, generations=15, patience=6)
+
+
+def _learner(world, **kw):
+    wl = WordLearner(**{**FAST, **kw})
+    for x, w, words in world:
+        wl.observe(x, words, w)
+    return wl
+
+
+@pytest.fixture(scope="module")
+def fitted():
+    return _learner(make_world(0, 24)).fit()
+
+
+# ------------------------------------------------------------------ Algorithm 4
+
+
+def test_ambiguity_round_rectangular():
+    d, a = detect_ambiguity([{"round", "rectangular"}, {"round", "rectangular"}])
+    assert d == set() and a == {"round", "rectangular"}
+
+
+def test_ambiguity_intersection_and_symmetric_difference():
+    # {red, white} & {red, blue} -> red; then {white} vs {blue} symmetric difference is
+    # two words, but {red, white} minus D = {white} with singletons.
+    d, a = detect_ambiguity([{"red", "white"}, {"red", "blue"}], singletons=False)
+    assert d == {"red"} and a == {"white", "blue"}
+    # a Δ b -> D (the spec's correction): {red, white} vs {red} differ by white only
+    d, a = detect_ambiguity([{"red", "white"}, {"red", "white", "blue"}], singletons=False)
+    assert "blue" in d  # the printed "a ∪ b" would have disambiguated all three words
+    assert a == {"red", "white"}
+    d, a = detect_ambiguity([{"red", "white"}, {"red", "blue"}], singletons=True)
+    assert a == set()
+
+
+def test_ambiguity_question_sentence():
+    wl = WordLearner(**FAST)
+    rng = np.random.default_rng(0)
+    for _ in range(3):
+        x, w = make_object(rng, ["red", "white"])
+        wl.observe(x, ["round", "rectangular"], w)
+    wl.fit()
+    texts = [q.text for q in wl.questions() if q.kind == "ambiguous"]
+    assert texts == [
+        "I cannot tell what is 'rectangular' and what 'round'. "
+        "Please show me other rectangular objects."
+    ]
+
+
+# ------------------------------------------------------------------ beliefs
+
+
+def test_belief_invariant_checked():
+    Belief({"a": Interpretation("a", frozenset({0, 1})), "b": Interpretation("b", frozenset({2}))})
+    with pytest.raises(ValueError, match="two interpretations"):
+        Belief(
+            {"a": Interpretation("a", frozenset({0, 1})), "b": Interpretation("b", frozenset({1}))}
+        )
+    b = Belief.from_assignment(np.array([0, -1, 1, 0]), ["a", "b"])
+    assert b["a"].features == {0, 3} and b["b"].features == {2}
+    assert b.to_assignment(4, ["a", "b"]).tolist() == [0, -1, 1, 0]
+
+
+def _fix(world):
+    out = []
+    for x, w, words in world:
+        fx, fw = check_features(x, w)
+        out.append(Observation(fx, tuple(words), fw))
+    return out
+
+
+@pytest.mark.parametrize("thesis", [True, False])
+def test_generation_is_coherent(thesis):
+    world = make_world(1, 20)
+    corpus = Corpus(_fix(world))
+    kw = dict(proximity=None) if thesis else dict(proximity=20.0, seed_weighted=True,
+                                                  shared_pool=False)
+    prob = BeliefProblem(corpus, GaussianWords(), **kw)
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        a = prob.random_genome(rng)
+        Belief.from_assignment(a, corpus.words)  # invariant
+        claimed = a >= 0
+        # a feature only names a word said when it was observed
+        assert np.all(corpus.allowed[np.flatnonzero(claimed), a[claimed]])
+        # coherence: each observation keeps a feature in X(u) for every u said there
+        for q in range(len(corpus.observations)):
+            s, e = corpus.starts[q], corpus.starts[q + 1]
+            for k in np.flatnonzero(corpus.U[q]):
+                assert np.any(a[s:e] == k)
+
+
+def test_crossover_and_mutation_keep_invariant_and_coherence():
+    corpus = Corpus(_fix(make_world(2, 16)))
+    prob = BeliefProblem(corpus, GaussianWords(), proximity=20.0, seed_weighted=True,
+                         shared_pool=False)
+    rng = np.random.default_rng(1)
+    a, b = prob.random_genome(rng), prob.random_genome(rng)
+    for child in [*prob.crossover(a, b, rng), prob.mutate(a, rng, 1.0), prob.mutate(b, rng, 3.0)]:
+        claimed = child >= 0
+        assert np.all(corpus.allowed[np.flatnonzero(claimed), child[claimed]])
+        for q in range(len(corpus.observations)):
+            s, e = corpus.starts[q], corpus.starts[q + 1]
+            for k in np.flatnonzero(corpus.U[q]):
+                assert np.any(child[s:e] == k)
+
+
+def test_true_belief_has_fitness_one():
+    world = make_world(3, 18)
+    corpus = Corpus(_fix(world))
+    # the true belief: a feature belongs to the word whose prototype is nearest, if said
+    protos = np.array([PROTOS[w] for w in corpus.words])
+    d = np.linalg.norm(corpus.X[:, None] - protos[None], axis=2)
+    near = np.argmin(d, axis=1)
+    truth = np.where((d.min(axis=1) < 15) & corpus.allowed[np.arange(len(near)), near], near, -1)
+    prob = BeliefProblem(corpus, GaussianWords(min_share=0.05, reject=0.999), proximity=20.0)
+    assert prob.fitness(truth) == 1.0
+    nothing = np.full(corpus.n_features, -1)
+    assert prob.fitness(nothing) < 0.5
+
+
+# ------------------------------------------------------------------ the learner
+
+
+def test_learner_learns_colour_words(fitted):
+    assert fitted.words_ == sorted(PROTOS)
+    assert fitted.fitness_ > 0.95
+    rng = np.random.default_rng(99)
+    ok = 0
+    tests = [["red"], ["blue", "white"], ["green", "yellow"], ["white"], ["red", "yellow"]]
+    for words in tests * 2:
+        x, w = make_object(rng, words)
+        ok += sorted(t for t, _ in fitted.describe(x, w)) == words
+    assert ok >= 9
+    for _word, conf in fitted.describe(*make_object(rng, ["red"])):
+        assert 0.0 < conf <= 1.0
+    m = fitted.meaning("red")
+    assert np.allclose(m["mean"], PROTOS["red"], atol=6)
+
+
+def test_impertinent_features_do_not_produce_words(fitted):
+    # a red object with a small patch of an exact blue: blue must not be said
+    x, w = make_object(np.random.default_rng(5), ["red"], impertinent=0)
+    x = np.vstack([x, PROTOS["blue"]])
+    w = np.append(w, 0.01)
+    assert [t for t, _ in fitted.describe(x, w)] == ["red"]
+
+
+def test_thesis_config_runs(fitted):
+    wl = _learner(make_world(0, 12), config="thesis").fit()
+    assert wl.fitness_ > 0.3
+    assert wl.classifier_.reject is None and wl.classifier_.min_share == 0.0
+
+
+def test_deterministic_given_seed():
+    world = make_world(4, 12)
+    a = _learner(world, seed=3).fit()
+    b = _learner(world, seed=3).fit()
+    assert np.array_equal(a.assignment_, b.assignment_)
+    assert a.history_ == b.history_
+
+
+def test_save_load_roundtrip(fitted, tmp_path):
+    p = fitted.save(tmp_path / "w.json")
+    wl = WordLearner.load(p)
+    x, w = make_object(np.random.default_rng(7), ["green", "white"])
+    assert wl.describe(x, w) == fitted.describe(x, w)
+    assert wl.words_ == fitted.words_ and wl.fitness_ == fitted.fitness_
+    assert WordLearner.from_bytes(fitted.to_bytes()).to_bytes() == fitted.to_bytes()
+    assert p.read_bytes()[:1] == b"{"  # JSON, not pickle
+    with pytest.raises(ObservationError):
+        WordLearner.from_bytes(b"\x80\x04junk")
+
+
+def _state(wl):
+    return wl.to_bytes()
+
+
+def test_errors_are_clear_and_leave_state_intact(fitted):
+    before = _state(fitted)
+    x, w = make_object(np.random.default_rng(8), ["red"])
+    bad_calls = [
+        (lambda: fitted.correct(x, ["purple"], w), WordError, "unknown word 'purple'"),
+        (lambda: fitted.meaning("purple"), WordError, "unknown word"),
+        (lambda: fitted.correct(x, [], w), WordError, "empty"),
+        (lambda: fitted.correct(x, "red", w), WordError, "list of words"),
+        (lambda: fitted.correct(x, [3], w), WordError, "must be a string"),
+        (lambda: fitted.correct(x[:, :2], ["red"]), ObservationError, "dimension"),
+        (lambda: fitted.describe(np.zeros((0, 3))), ObservationError, "non-empty"),
+        (lambda: fitted.describe([[np.nan, 0, 0]]), ObservationError, "NaN"),
+        (lambda: fitted.observe(x, ["red"], w[:1]), ObservationError, "weight"),
+        (lambda: fitted.observe(x, [""]), WordError, "empty word"),
+    ]
+    for call, exc, msg in bad_calls:
+        with pytest.raises(exc, match=msg):
+            call()
+        assert _state(fitted) == before
+    assert issubclass(WordError, CuriosaError) and issubclass(ObservationError, CuriosaError)
+    with pytest.raises(ObservationError, match="not fitted"):
+        WordLearner().describe([[1, 2, 3]])
+    with pytest.raises(ObservationError, match="no observation"):
+        WordLearner().fit()
+
+
+def test_correct_adds_an_observation_and_refits():
+    world = make_world(5, 15)
+    wl = _learner(world).fit()
+    n = len(wl.observations_)
+    x, w = make_object(np.random.default_rng(9), ["blue"])
+    wl.correct(x, ["blue"], w)
+    assert len(wl.observations_) == n + 1 and wl.n_fit_observations_ == n + 1
+    assert [t for t, _ in wl.describe(x, w)] == ["blue"]
+
+
+def test_questions_for_unsure_and_unlearned_words():
+    world = make_world(6, 12, vocab=("red", "white", "blue"))
+    wl = _learner(world)
+    rng = np.random.default_rng(1)
+    # "purple" said once together with red: nothing tells the two apart
+    x, w = make_object(rng, ["red"])
+    wl.observe(x, ["red", "purple"], w)
+    wl.fit()
+    qs = wl.questions()
+    assert qs and all(0 <= q.score <= 1 for q in qs)
+    assert any("purple" in q.words for q in qs)
+    assert all(isinstance(q.text, str) and q.text.endswith((".", "?")) for q in qs)
+
+
+def test_kernel_classifier_option_roundtrips():
+    wl = _learner(make_world(0, 16), classifier="kernel", bandwidth=5.0).fit()
+    x, w = make_object(np.random.default_rng(4), ["green", "white"])
+    assert sorted(t for t, _ in wl.describe(x, w)) == ["green", "white"]
+    back = WordLearner.from_bytes(wl.to_bytes())
+    assert back.describe(x, w) == wl.describe(x, w)
+
+
+def test_bad_parameters_raise():
+    from curiosa.errors import ParameterError
+
+    wl = WordLearner(config="nope")
+    wl.observe([[1.0, 2.0, 3.0]], ["red"])
+    with pytest.raises(ParameterError, match="config"):
+        wl.fit()
+    with pytest.raises(ParameterError, match="min_share"):
+        WordLearner(min_share=1.5).observe([[1.0, 2.0, 3.0]], ["red"]).fit()
