@@ -159,7 +159,12 @@ THESIS = PerceptionConfig(
     border_cut=1.0,
 )
 DEFAULT = PerceptionConfig()
-CONFIGS: dict[str, PerceptionConfig] = {"thesis": THESIS, "default": DEFAULT}
+#: ``default`` for a camera whose objects may be anywhere in the frame (a robot looking
+#: around): no centre prior, windows clipped at the border as in the thesis, and the
+#: threshold retuned; on composited COIL-100 scenes it extracts the presented object in
+#: 51 % of the images against 6 % for ``default`` (see the README).
+ROBOT = replace(DEFAULT, center_prior=0.0, surround="clip", t_s=1.1)
+CONFIGS: dict[str, PerceptionConfig] = {"thesis": THESIS, "default": DEFAULT, "robot": ROBOT}
 _FIELDS = {f.name for f in fields(PerceptionConfig)}
 
 

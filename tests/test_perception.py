@@ -272,3 +272,14 @@ def test_configs_are_deterministic():
     b = curiosa.extract(img.copy())
     assert np.array_equal(a.labels, b.labels)
     assert np.array_equal(a.saliency, b.saliency)
+
+
+def test_robot_config_finds_objects_away_from_the_centre():
+    """The default's centre prior favours centred objects; the robot preset, for a camera
+    whose objects may be anywhere, finds one near a corner."""
+    img = grey_scene(120)
+    corner = disc_mask(H, W, 45, 55, 30)
+    img[corner] = (40, 170, 60)
+    frags = extract_objects(add_noise(img, 3.0), config="robot")
+    assert len(frags) == 1 and iou(frags[0].mask, corner) > 0.85
+    assert curiosa.CONFIGS["robot"].center_prior == 0
