@@ -1,10 +1,12 @@
-"""The two shipped configurations of the perception pipeline (spec §11).
+"""The shipped configurations of the perception pipeline (spec §11): ``thesis``,
+``default`` and ``robot`` (``default`` for objects anywhere in view).
 
 ``thesis``
     The algorithms as the thesis prints them, with the spec's corrections: segmentation
     compares a pixel with its neighbouring *pixel* (Algorithm 3), Eq. 5 as the spec
     decides it, extraction with t_S = 50 % of the maximal saliency and t_var = 20
-    (0–255 scale), and the centre–surround feature evaluated at every pixel. M and D
+    (0–255 scale), and the centre–surround feature evaluated at every pixel (of a
+    320 x 240 image, the thesis's resolution; the grid scales with the image). M and D
     are brought to [0, 1] by their maximum over the image (dividing by the largest
     *possible* value instead, ``scaling="fixed"``, leaves M far below t_S: F = 0.10
     against 0.14 on 100 ECSSD images).
@@ -49,7 +51,7 @@ class PerceptionConfig:
     stride : int
         Grid step (pixels at 320 px long side; scaled with the image) at which the
         centre–surround feature is evaluated before bilinear interpolation; 1 = every
-        pixel.
+        pixel of a 320 x 240 image (the thesis's resolution), every 2nd at 640 x 480.
     surround : {"clip", "reflect"}
         Windows that cross the image border: ``"clip"`` counts only the pixels inside
         (thesis §3.3.2.2); ``"reflect"`` mirrors the image beyond its border.
