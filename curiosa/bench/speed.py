@@ -67,11 +67,13 @@ REPO_ROOT = Path(__file__).resolve().parents[2]
 
 
 def default_data_dir() -> Path:
-    """``$CURIOSA_SALIENCY_DATA`` or ``<repo>/../shared/data/saliency``."""
+    """``$CURIOSA_SALIENCY_DATA``, else ``saliency`` in the shared data folder."""
     env = os.environ.get("CURIOSA_SALIENCY_DATA")
     if env:
         return Path(env)
-    return (REPO_ROOT / ".." / "shared" / "data" / "saliency").resolve()
+    from ..paths import shared_data
+
+    return shared_data("saliency")
 
 
 def pick_images(data_dir: Path, n: int) -> list[Path]:

@@ -42,6 +42,7 @@ import cv2
 import numpy as np
 
 from ..errors import ParameterError
+from ..paths import shared_data
 from . import _haar
 
 __all__ = [
@@ -990,8 +991,8 @@ def train_cascade(
 
 # --------------------------------------------------------------------------- benchmark
 
-COIL_DIR = Path(os.environ.get("CURIOSA_DATA", "/work/shared/data")) / "coil100"
-SALIENCY_DIR = Path(os.environ.get("CURIOSA_DATA", "/work/shared/data")) / "saliency"
+COIL_DIR = shared_data("coil100")
+SALIENCY_DIR = shared_data("saliency")
 
 
 def coil_view(path: str | os.PathLike, threshold: int = 25) -> tuple[np.ndarray, np.ndarray]:

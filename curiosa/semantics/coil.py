@@ -76,19 +76,14 @@ BG_CHROMA = 12.0
 
 
 def default_coil_dir() -> Path:
-    """``$CURIOSA_COIL`` or ``../shared/data/coil100`` beside the repository."""
+    """``$CURIOSA_COIL``, else ``coil100`` in the shared data folder
+    (:func:`curiosa.paths.shared_data`)."""
     env = os.environ.get("CURIOSA_COIL")
     if env:
         return Path(env)
-    here = Path(__file__).resolve()
-    for base in [Path.cwd(), *here.parents]:
-        cand = base.parent / "shared" / "data" / "coil100"
-        if cand.is_dir():
-            return cand
-        cand = base / "shared" / "data" / "coil100"
-        if cand.is_dir():
-            return cand
-    return Path("/work/shared/data/coil100")
+    from ..paths import shared_data
+
+    return shared_data("coil100")
 
 
 def rgb_to_lab(rgb: np.ndarray) -> np.ndarray:
