@@ -172,7 +172,13 @@ def bench_objects_command(
     p: Annotated[float, typer.Option("--p", help="Visual attention scale.")] = 0.4,
     out: Annotated[Path, typer.Option(help="Results folder.")] = Path("bench/results"),
     quick: Annotated[bool, typer.Option(help="Small run (5 objects) to check the "
-                                        "pipeline.")] = False,
+                                        "pipeline; writes to OUT/objects-quick.")] = False,
+    cascade: Annotated[
+        str,
+        typer.Option(help="Also train and measure the Viola-Jones cascade on these COIL "
+                     "objects (comma-separated ids, e.g. 26,45,6,48; several minutes each); "
+                     "writes cascade.md."),
+    ] = "",
 ) -> None:
     """Object learning on COIL-100 views composited onto cluttered photographs.
 
@@ -182,12 +188,26 @@ def bench_objects_command(
     learned objects within a 33 ms frame on one core. Writes objects.md, objects.json and
     objects_gallery.png to --out.
     """
+    from ..errors import ParameterError
     from ..objects_bench import run_objects_bench
 
+    try:
+        cascade_ids = tuple(int(v) for v in cascade.split(",") if v.strip())
+    except ValueError:
+        raise ParameterError(
+            f"--cascade takes COIL object ids like 26,45, got {cascade!r}"
+        ) from None
+    if quick:  # a check run must not overwrite the real figures
+        out = out / "objects-quick"
     res = run_objects_bench(coil=coil, backgrounds=backgrounds, n_objects=5 if quick else
                             objects, n_scale=10 if quick else scale_objects, seed=seed,
                             config=config, p=p, out=out, progress=True)
     typer.echo(res["summary"])
+    if cascade_ids:
+        from ..detectors.cascade import run_cascade_benchmark
+
+        run_cascade_benchmark(out, objects=cascade_ids, progress=True)
+        typer.echo(f"cascade detector on objects {cascade_ids}: see {out / 'cascade.md'}")
 
 
 def register(app: typer.Typer, bench_app: typer.Typer) -> None:
