@@ -260,6 +260,6 @@ def extract_objects(
     >>> yy, xx = np.mgrid[:240, :320]
     >>> img[(yy - 120) ** 2 + (xx - 160) ** 2 < 40 ** 2] = (230, 20, 20)
     >>> [f.bbox for f in extract_objects(img)]
-    [(120, 80, 81, 81)]
+    [(121, 81, 79, 79)]
     """
     return extract(image, p, config=config, **params).fragments
