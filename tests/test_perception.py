@@ -194,7 +194,8 @@ def test_saturated_disc_on_grey_is_extracted():
     crop = f.crop()
     assert crop.shape == (h, w, 3) and crop.dtype == np.uint8
     assert np.all(crop[~f.crop_mask()] == 0)
-    assert np.array_equal(f.crop(masked=False), img[y : y + h, x : x + w]) is False or True
+    assert np.array_equal(f.crop(masked=False), f.image[y : y + h, x : x + w])
+    assert f.image.shape == img.shape
 
 
 def test_two_separate_objects_give_two_fragments():
