@@ -44,9 +44,9 @@ summed curves. ``workers=0`` runs everything in this process, without dask (debu
 
 from __future__ import annotations
 
+import contextlib
 import html
 import json
-import logging
 import os
 import platform
 import time
@@ -60,6 +60,7 @@ import numpy as np
 from .datasets import SaliencyDataset, load_dataset, load_pair
 from .errors import CuriosaError, DatasetError, ParameterError
 from .metrics import PRF, MapMetrics, f_beta, map_scores, mean_prf, thesis_prf
+from .parallel import dask_client
 
 #: Peer short names -> function names in :mod:`curiosa.peers`, and a label.
 PEER_FUNCTIONS: dict[str, tuple[str, str]] = {
@@ -421,19 +422,15 @@ def _run_tasks(
                 results.append(evaluate_batch(b, rows, p))
                 bar.update(len(b))
             return results, info
-        from distributed import Client, as_completed
+        from distributed import as_completed
 
-        own_cluster = own_client = None
-        try:
+        with contextlib.ExitStack() as stack:
             if client is None:
+                client = stack.enter_context(dask_client(workers, scheduler))
                 if scheduler is not None:
-                    client = own_client = Client(scheduler)
                     info.update(mode="scheduler", scheduler=scheduler)
                 else:
-                    n = workers or os.cpu_count() or 1
-                    own_cluster = local_cluster(n)
-                    client = own_client = Client(own_cluster)
-                    info.update(mode="LocalCluster", workers=n)
+                    info.update(mode="LocalCluster", workers=workers or os.cpu_count() or 1)
             else:
                 info.update(mode="client", scheduler=str(client.scheduler.address))
             info["n_workers"] = len(client.scheduler_info().get("workers", {}))
@@ -448,30 +445,9 @@ def _run_tasks(
                 results.append(fut.result())
                 bar.update(sizes[fut.key])
                 fut.release()
-        finally:
-            if own_client is not None:
-                own_client.close()
-            if own_cluster is not None:
-                own_cluster.close()
     finally:
         bar.close()
     return results, info
-
-
-def local_cluster(n_workers: int | None = None):
-    """A dask ``LocalCluster`` of ``n_workers`` worker processes (default: the number of
-    cores), one thread each, quiet, and with its HTTP endpoint on a free port (no clash
-    with another cluster on 8787, no dashboard)."""
-    from distributed import LocalCluster
-
-    return LocalCluster(
-        n_workers=n_workers or os.cpu_count() or 1,
-        threads_per_worker=1,
-        processes=True,
-        dashboard_address=":0",
-        scheduler_kwargs={"dashboard": False},
-        silence_logs=logging.ERROR,
-    )
 
 
 def evaluate(

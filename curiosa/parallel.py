@@ -11,12 +11,27 @@ from __future__ import annotations
 import contextlib
 import logging
 import os
-import warnings
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any, TypeVar
 
 T = TypeVar("T")
 R = TypeVar("R")
+
+
+def local_cluster(n_workers: int | None = None):
+    """A dask ``LocalCluster`` of ``n_workers`` worker processes (default: the number of
+    cores), one thread each, quiet, and with its HTTP endpoint on a free port (no clash
+    with another cluster on 8787, no dashboard)."""
+    from distributed import LocalCluster
+
+    return LocalCluster(
+        n_workers=n_workers or os.cpu_count() or 1,
+        threads_per_worker=1,
+        processes=True,
+        dashboard_address=":0",
+        scheduler_kwargs={"dashboard": False},
+        silence_logs=logging.ERROR,
+    )
 
 
 @contextlib.contextmanager
@@ -27,22 +42,13 @@ def dask_client(workers: int | None = None, scheduler: str | None = None) -> Ite
     if scheduler is None and workers == 0:
         yield None
         return
-    from distributed import Client, LocalCluster
+    from distributed import Client
 
-    # A second cluster on this machine finds the dashboard port taken; no dashboard is
-    # wanted anyway.
-    warnings.filterwarnings("ignore", message=".*Port .* is already in use.*")
     cluster = None
     if scheduler is not None:
         client = Client(scheduler)
     else:
-        cluster = LocalCluster(
-            n_workers=workers or os.cpu_count() or 1,
-            threads_per_worker=1,
-            processes=True,
-            dashboard_address=None,
-            silence_logs=logging.ERROR,
-        )
+        cluster = local_cluster(workers)
         client = Client(cluster)
     try:
         yield client

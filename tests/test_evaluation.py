@@ -15,9 +15,9 @@ from curiosa.evaluation import (
     evaluate,
     evaluate_batch,
     learned_available,
-    local_cluster,
     resolve_methods,
 )
+from curiosa.parallel import local_cluster
 
 MINI = Path(__file__).parent / "fixtures" / "saliency_mini"
 PEER_ROWS = {r for r in available_methods()[0] if "+" in r}

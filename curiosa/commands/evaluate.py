@@ -192,19 +192,10 @@ def bench_saliency_command(
     for name, _ in sets:
         if not (data / name).is_dir():
             raise DatasetError(f"{data / name}: no such dataset folder (set --data)")
-    client = cluster = None
-    if scheduler is not None or workers != 0:
-        from distributed import Client
+    from ..parallel import dask_client
 
-        from ..evaluation import local_cluster
-
-        if scheduler is not None:
-            client = Client(scheduler)
-        else:
-            cluster = local_cluster(workers)
-            client = Client(cluster)
     summaries = []
-    try:
+    with dask_client(workers, scheduler) as client:
         for name, split in sets:
             res = evaluate(
                 load_dataset(data / name, name=name),
@@ -218,11 +209,6 @@ def bench_saliency_command(
                 update=update,
             )
             summaries.append(res.summary)
-    finally:
-        if client is not None:
-            client.close()
-        if cluster is not None:
-            cluster.close()
     md_path, json_path = write_saliency_bench(summaries, results, limit)
     typer.echo(md_path.read_text())
     typer.echo(f"written {md_path} and {json_path}")
