@@ -46,6 +46,7 @@ def extract_command(
 
     files = list_images(images)
     out.mkdir(parents=True, exist_ok=True)
+    p_used = p if p is not None else _auto_p()
     records = []
     failed = []
     stems: dict[str, int] = {}
@@ -62,7 +63,7 @@ def extract_command(
         else:
             stems[stem] = 0
         t0 = time.perf_counter()
-        ex = extract(img, p if p is not None else _auto_p(), config=config)
+        ex = extract(img, p_used, config=config)
         ms = (time.perf_counter() - t0) * 1000.0
         rec = write_extraction(out, stem, str(path), ex, ms)
         if not ex.fragments:
