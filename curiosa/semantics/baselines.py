@@ -19,14 +19,36 @@ from __future__ import annotations
 import numpy as np
 
 from .classifier import GaussianWords
-from .core import Corpus, Observation, check_features, check_words
+from .core import Corpus, Observation, check_features, check_words, view_weights
 
 __all__ = ["CooccurrenceBaseline", "CentroidBaseline"]
 
 
+def _describe_with(clf: GaussianWords, lab: np.ndarray, w: np.ndarray, words) -> list:
+    """The words ``clf``'s description rule says about one subject whose features got
+    the word indices ``lab`` (weights (n,) or per view (n, g)), with their shares."""
+    wv = view_weights(w)
+    wv = wv / wv.sum()
+    obs = np.zeros(len(lab), dtype=np.int64)
+    sh = clf.describe_shares(lab, wv, obs, 1)
+    said = clf.said(sh)[0]
+    pooled = clf.shares(lab, wv.sum(axis=1), obs, 1)[0]
+    return [(words[k], float(pooled[k])) for k in np.flatnonzero(said)]
+
+
 class _Base:
-    def __init__(self, seed: int = 0) -> None:
+    """Shared by the baselines: observations, and the learner's description rule.
+
+    Parameters
+    ----------
+    views : {"pool", "majority", "learned"}
+        How per-view weights are combined (:class:`~.classifier.GaussianWords`); give
+        the same as the learner so that only the feature-to-word link differs.
+    """
+
+    def __init__(self, seed: int = 0, views: str = "pool") -> None:
         self.seed = seed
+        self.views = views
         self.observations_: list[Observation] = []
 
     def observe(self, features, utterances, weights=None):
@@ -40,18 +62,14 @@ class _Base:
 
     def _fit_thresholds(self, c: Corpus) -> None:
         lab = self._label(c.X)
-        self._clf = GaussianWords(min_share=0.01, learn_thresholds=True)
+        self._clf = GaussianWords(min_share=0.01, learn_thresholds=True, views=self.views)
         self._clf.n_words_ = c.n_words
-        sh = self._clf.shares(lab, c.w, c.obs, len(c.observations))
+        sh = self._clf.describe_shares(lab, c.wv, c.obs, len(c.observations))
         self._clf.fit_thresholds(sh[c.tagged], c.U[c.tagged])
 
     def describe(self, features, weights=None) -> list[tuple[str, float]]:
         x, w = check_features(features, weights)
-        lab = self._label(x)
-        w = w / w.sum()
-        sh = self._clf.shares(lab, w, np.zeros(len(x), dtype=np.int64), 1)
-        said = self._clf.said(sh)[0]
-        return [(self.words_[k], float(sh[0, k])) for k in np.flatnonzero(said)]
+        return _describe_with(self._clf, self._label(x), w, self.words_)
 
 
 class CooccurrenceBaseline(_Base):
@@ -63,8 +81,8 @@ class CooccurrenceBaseline(_Base):
         Codebook size (capped by the number of training features).
     """
 
-    def __init__(self, n_codes: int = 48, seed: int = 0) -> None:
-        super().__init__(seed)
+    def __init__(self, n_codes: int = 48, seed: int = 0, views: str = "pool") -> None:
+        super().__init__(seed, views)
         self.n_codes = n_codes
 
     def fit(self):
@@ -126,8 +144,12 @@ class PrototypeOracle(_Base):
     within ``radius`` ΔE); the same classifier and learned area shares as the learner
     then describe. It shows how far the features and tags allow any belief to go."""
 
-    def __init__(self, radius: float = 25.0, prototypes=None, seed: int = 0) -> None:
-        super().__init__(seed)
+    def __init__(
+        self, radius: float = 25.0, prototypes=None, seed: int = 0, views: str = "pool",
+        space=None,
+    ) -> None:
+        super().__init__(seed, views)
+        self.space = space
         self.radius = radius
         self.prototypes = dict(prototypes or COLOUR_PROTOTYPES)
 
@@ -137,12 +159,15 @@ class PrototypeOracle(_Base):
         c = Corpus(self.observations_)
         self.words_ = c.words
         protos = np.array([self.prototypes[w] for w in c.words], dtype=float)
+        if self.space is not None:  # the prototypes are CIELAB; the features may not be
+            protos = self.space(protos)
         d = np.linalg.norm(c.X[:, None] - protos[None], axis=2)
         d[~c.allowed] = np.inf
         near = np.argmin(d, axis=1)
         a = np.where(d.min(axis=1) < self.radius, near, -1)
         prob = BeliefProblem(c, GaussianWords(min_share=0.01, reject=None,
-                                              learn_thresholds=True), proximity=20.0)
+                                              learn_thresholds=True, views=self.views),
+                             proximity=20.0)
         a = prob.repair(a, np.random.default_rng(self.seed))
         _, self._fitted = prob.describe_all(a)
         return self
@@ -152,8 +177,4 @@ class PrototypeOracle(_Base):
 
     def describe(self, features, weights=None):
         x, w = check_features(features, weights)
-        lab = self._label(x)
-        w = w / w.sum()
-        sh = self._fitted.shares(lab, w, np.zeros(len(x), dtype=np.int64), 1)
-        said = self._fitted.said(sh)[0]
-        return [(self.words_[k], float(sh[0, k])) for k in np.flatnonzero(said)]
+        return _describe_with(self._fitted, self._label(x), w, self.words_)

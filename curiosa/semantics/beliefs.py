@@ -165,7 +165,7 @@ class BeliefProblem(Problem[np.ndarray]):
         clf = copy.copy(self.clf)
         clf.fit(self.c.X, a, self.K, self.c.w)
         lab, _ = clf.predict(self.c.X)
-        sh = clf.shares(lab, self.c.w, self.c.obs, self.Q)
+        sh = clf.describe_shares(lab, self.c.wv, self.c.obs, self.Q)
         if clf.learn_thresholds:
             tg = self.c.tagged
             clf.fit_thresholds(sh[tg], self.c.U[tg])

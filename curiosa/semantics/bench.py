@@ -23,6 +23,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import os
 import platform
 import time
 from collections.abc import Callable
@@ -31,9 +32,9 @@ from pathlib import Path
 import numpy as np
 
 from .baselines import CentroidBaseline, CooccurrenceBaseline, PrototypeOracle
-from .coil import default_coil_dir, object_features
+from .coil import COIL_FEATURES, default_coil_dir, feature_space, object_features
 from .experiments import CoilData, cross_validate, learning_curve, plot_learning_curve, wcs_chart
-from .learner import WordLearner
+from .learner import LEARNER_CONFIGS, WordLearner
 
 TARGETS = {
     "colour_exact": 0.91,
@@ -70,6 +71,7 @@ def run(
     t_all = time.perf_counter()
     with threadpool_limits(1):
         data = CoilData.load(coil_dir)
+        thesis_data = CoilData.load(coil_dir, features="thesis")
         log(f"features of {len(data.objects)} objects in {data.seconds:.1f} s")
         res: dict = {
             "protocol": {
@@ -83,16 +85,25 @@ def run(
                 ),
                 "feature_seconds": data.seconds,
                 "machine": platform.processor() or platform.machine(),
+                # fit times depend on what else runs: record the load at the start
+                "load_average": list(os.getloadavg()) if hasattr(os, "getloadavg") else None,
+                "cpus": os.cpu_count(),
             },
             "targets": TARGETS,
         }
+        # The baselines get the default learner's features and description rule, so that
+        # only the way features are linked to words differs.
+        rule = LEARNER_CONFIGS["default"]["views"]
+        fs = COIL_FEATURES["default"]
         models = {
             "learner (default)": lambda: _learner("default")(0),
             "learner (thesis)": lambda: _learner("thesis")(0),
-            "co-occurrence counting": lambda: CooccurrenceBaseline(),
-            "nearest centroid": lambda: CentroidBaseline(),
+            "co-occurrence counting": lambda: CooccurrenceBaseline(views=rule),
+            "nearest centroid": lambda: CentroidBaseline(views=rule),
         }
-        models["hand-made belief (oracle, not a learner)"] = lambda: PrototypeOracle()
+        models["hand-made belief (oracle, not a learner)"] = lambda: PrototypeOracle(
+            views=rule, space=lambda lab: feature_space(lab, fs["space"], fs["k_l"])
+        )
         cv: dict = {"colour": {}, "temperature": {}}
         for task in ("colour", "temperature"):
             for name, mk in models.items():
@@ -100,7 +111,8 @@ def run(
                     continue
                 if task == "temperature" and name == "learner (thesis)" and quick:
                     continue
-                r = cross_validate(mk, data, task, folds, repeats)
+                d = thesis_data if name == "learner (thesis)" else data
+                r = cross_validate(mk, d, task, folds, repeats)
                 cv[task][name] = r
                 log(f"{task:11s} {name:24s} exact {100 * r['exact']:.1f} %"
                     f"  fit {r['fit_seconds']:.2f} s")
@@ -121,6 +133,25 @@ def run(
                          "per_word": r["per_word"]}
             log(f"impertinent: {name:45s} {100 * r['exact']:.1f} %")
         res["impertinent"] = imp
+        # What each change of the default features / rule brings (same learner).
+        ablation = {
+            "CIELAB, views pooled (the previous default)": (
+                thesis_data, dict(views="pool")),
+            "shading-normalised, views pooled (default)": (data, dict()),
+            "shading-normalised, majority of views": (data, dict(views="majority")),
+            "shading-normalised, learned fraction of views": (data, dict(views="learned")),
+        }
+        abl = {}
+        for name, (d, kw) in ablation.items():
+            if name.endswith("(default)"):
+                r = cv["colour"]["learner (default)"]
+                abl[name] = {"exact": r["exact"], "exact_sd": r["exact_sd"]}
+                continue
+            r = cross_validate(lambda kw=kw: WordLearner(seed=0, **kw), d, "colour", folds,
+                               repeats)
+            abl[name] = {"exact": r["exact"], "exact_sd": r["exact_sd"]}
+            log(f"features: {name:50s} {100 * r['exact']:.1f} %")
+        res["ablation"] = abl
         curves = {}
         for name, mk in {
             "learner (default)": _learner("default"),
@@ -162,6 +193,8 @@ def run(
         _, names = wcs_chart(
             {"colour words": final["colour"], "warm / cool / neutral": final["temperature"]},
             out / "semantics_wcs.png",
+            space=fs["space"],
+            k_l=fs["k_l"],
         )
         res["wcs"] = {}
         for k, v in names.items():
@@ -224,6 +257,25 @@ def markdown(res: dict) -> str:
         "Exact = the object's set of words equals its tags. Produced by "
         "`curiosa bench semantics`.",
         "",
+        "**Features** (`curiosa/semantics/coil.py`, issue 5). Thesis: the CIELAB mean of "
+        "every segment of every view, all views pooled into colour clusters (ΔE < 8) "
+        "weighted by area. Default: (1) *shading-normalised* colours: `a*`, `b*` divided "
+        "by the lightness (`a' = a* · 76 / (max(L*, 30) + 16)`): dimming a surface "
+        "scales `L* + 16` and `a*`, `b*` alike (CIELAB's cube root), so the shaded side "
+        "of a yellow or red object keeps its chromaticity and only `L*` moves; (2) "
+        "`L*` at half weight (`L* / 2`, the parametric factor k_L = 2 of CIE94 / "
+        "CIEDE2000), because shading moves `L*` of one surface by 40 units (a white mug "
+        "spans `L*` 40-85); (3) the turntable seen through holes (a handle: `L* < 13`, "
+        "`C* < 6`, not touching the border) is background too; (4) each cluster keeps "
+        "its area *per view*, so a rule may describe every view on its own. "
+        "**Description rule** (default, unchanged): all views pooled, a word is said "
+        "when its features cover at least its learned share of the object's area. "
+        "Describing each view separately and saying the words of the majority of views "
+        "(or of a learned fraction of them) was measured worse (table below): the tutor "
+        "names a colour seen in one view only (the apple on one side of obj45's mug). "
+        "The baselines and the hand-made belief get the default features and the same "
+        "rule.",
+        "",
         "## Exact-set accuracy",
         "",
         "| model | colour words | warm / cool / neutral | fit (s, per fold) |",
@@ -239,8 +291,10 @@ def markdown(res: dict) -> str:
             f"{c['fit_seconds']:.2f} |"
         )
     L += ["", "The hand-made belief gives every feature to the nearest of seven CIELAB "
-          "prototypes written by hand among the words said with it; it bounds what these "
-          "features, tags and description rule allow, whatever the search.", ""]
+          "prototypes written by hand (mapped into the feature space) among the words "
+          "said with it; it shows what these features, tags and description rule allow "
+          "with a sensible belief (a belief fitted to the training tags can still do "
+          "better or worse on held-out objects).", ""]
     L += ["", f"Thesis: 91 % (colours), 96 % (temperature). Targets: "
           f"{_pct(TARGETS['colour_exact'])}, {_pct(TARGETS['temperature_exact'])}.", ""]
     L += ["## Per-word precision / recall (colour words, cross-validation)", "",
@@ -254,6 +308,12 @@ def markdown(res: dict) -> str:
             cells.append(f"{_pct(pw['precision'])} / {_pct(pw['recall'])}")
         sup = next(iter(cv["colour"].values()))["per_word"][w]["support"]
         L.append(f"| {w} | {sup} | " + " | ".join(cells) + " |")
+    if res.get("ablation"):
+        L += ["", "## Features and description rule of the default learner", "",
+              "Same learner (default config), colour words, cross-validation:", "",
+              "| features, rule | exact |", "| --- | --- |"]
+        for name, r in res["ablation"].items():
+            L.append(f"| {name} | {_pct(r['exact'])} ± {100 * r['exact_sd']:.1f} |")
     L += ["", "## Keeping impertinent features from producing words", "",
           "Same learner, only the description rule changes (colour words, "
           "cross-validation):", "", "| rule | exact |", "| --- | --- |"]
@@ -277,6 +337,10 @@ def markdown(res: dict) -> str:
     L += ["## Fit time (38 objects, one core)", "", "| model | seconds |", "| --- | --- |"]
     for name, t in tm.items():
         L.append(f"| {name} | {t['fit_seconds']:.2f} |")
+    la = p.get("load_average")
+    if la:
+        L += ["", f"Measured while the machine's load average was {la[0]:.1f} on "
+              f"{p.get('cpus')} cores (other jobs running): compare times within one run."]
     L += ["", f"Target: < {TARGETS['fit_38_seconds']:.0f} s.", "",
           "## World Color Survey chart (Fig. 36)", "", "![WCS](semantics_wcs.png)", ""]
     for k, v in res["wcs"].items():

@@ -16,6 +16,14 @@ How impertinent features are kept from producing words (the thesis is silent; sp
 
 With ``reject=None`` and ``min_share=0`` every feature names its most probable word, the
 literal reading of the thesis.
+
+**Views** (``views``): a subject seen from several sides (the COIL objects are shown at
+several turntable angles, and the tutor named what he saw in views 0°, 120°, 240°) has
+per-view weights ``(n, g)``. ``"pool"`` adds the views up (one share per word over all
+views); ``"majority"`` computes the share of each word in each view separately and says
+the word when at least half of the views give it its threshold; ``"learned"`` learns per
+word the fraction of views (any, a quarter, a third, half, two thirds, three quarters,
+all) together with the threshold, the fraction nearest one half winning ties.
 """
 
 from __future__ import annotations
@@ -25,7 +33,10 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.stats import chi2
 
-__all__ = ["GaussianWords"]
+__all__ = ["GaussianWords", "KernelWords", "VIEW_FRACTIONS"]
+
+# Candidate fractions of views for views="learned" (any view = 0.0 -> one view).
+VIEW_FRACTIONS = (0.0, 0.25, 1 / 3, 0.5, 2 / 3, 0.75, 1.0)
 
 
 @dataclass
@@ -45,6 +56,8 @@ class GaussianWords:
     learn_thresholds : bool
         Learn a share threshold per word (:meth:`fit_thresholds`) from the observations
         the belief is scored on (default config); else ``min_share`` for every word.
+    views : {"pool", "majority", "learned"}
+        How the views of a subject are combined (module docstring).
     """
 
     var_floor: float = 16.0
@@ -52,6 +65,7 @@ class GaussianWords:
     min_share: float = 0.05
     prior: str = "uniform"
     learn_thresholds: bool = False
+    views: str = "pool"
 
     def fit(self, X: np.ndarray, labels: np.ndarray, n_words: int, w: np.ndarray | None = None):
         """Estimate each word's mean and variance from the features labelled with it.
@@ -119,6 +133,72 @@ class GaussianWords:
         tot = np.bincount(obs, w, minlength=n_obs)
         return flat.reshape(n_obs, k) / np.maximum(tot, 1e-300)[:, None]
 
+    def view_shares(
+        self, labels: np.ndarray, wv: np.ndarray, obs: np.ndarray, n_obs: int
+    ) -> np.ndarray:
+        """(n_obs, g, n_words) share of each view's weight won by each word; NaN for a
+        view in which the observation has no weight (fewer views than others)."""
+        k = self.n_words_
+        wv = np.asarray(wv, dtype=float)
+        if wv.ndim == 1:
+            wv = wv[:, None]
+        g = wv.shape[1]
+        ok = labels >= 0
+        idx = ((obs[ok] * k + labels[ok])[:, None] * g + np.arange(g)[None, :]).ravel()
+        flat = np.bincount(idx, wv[ok].ravel(), minlength=n_obs * k * g)
+        per = flat.reshape(n_obs, k, g).transpose(0, 2, 1)
+        tidx = (obs[:, None] * g + np.arange(g)[None, :]).ravel()
+        tot = np.bincount(tidx, wv.ravel(), minlength=n_obs * g).reshape(n_obs, g)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            out = per / tot[:, :, None]
+        out[tot <= 0] = np.nan
+        return out
+
+    def describe_shares(
+        self, labels: np.ndarray, wv: np.ndarray, obs: np.ndarray, n_obs: int
+    ) -> np.ndarray:
+        """What :meth:`said` and :meth:`fit_thresholds` read: pooled shares (n_obs, K)
+        with ``views="pool"``, else per-view shares (n_obs, g, K)."""
+        wv = np.asarray(wv, dtype=float)
+        if self.views == "pool":
+            w = wv.sum(axis=1) if wv.ndim == 2 else wv
+            return self.shares(labels, w, obs, n_obs)
+        return self.view_shares(labels, wv, obs, n_obs)
+
+    @staticmethod
+    def view_statistic(v3: np.ndarray, fraction: float | np.ndarray) -> np.ndarray:
+        """(Q, K): the share that at least ``fraction`` of each observation's views reach
+        (the r-th largest per-view share, r = max(1, ceil(fraction x views))); a
+        fraction per word may be given as a (K,) array."""
+        q_n, g, k_n = v3.shape
+        srt = -np.sort(-np.where(np.isnan(v3), -np.inf, v3), axis=1)  # descending
+        n_v = np.maximum((~np.isnan(v3[:, :, 0])).sum(axis=1), 1)  # (Q,)
+        f = np.broadcast_to(np.asarray(fraction, dtype=float), (k_n,))
+        r = np.maximum(np.ceil(f[None, :] * n_v[:, None] - 1e-9).astype(np.int64), 1) - 1
+        out = np.take_along_axis(srt, r[:, None, :], axis=1)[:, 0, :]
+        return np.where(np.isfinite(out), out, 0.0)
+
+    def _best_threshold(self, s: np.ndarray, y: np.ndarray) -> tuple[float, int]:
+        """The threshold t making "say iff s >= t" agree best with y, and its errors:
+        half-way between consecutive observed values, the widest gap among ties, never
+        below ``min_share``."""
+        t0 = max(self.min_share, 1e-12)
+        v = np.unique(np.concatenate([[0.0], s, [1.0]]))
+        if v.size < 2:
+            return t0, int(np.sum(y != (s >= t0)))
+        cand = 0.5 * (v[:-1] + v[1:])
+        gap = v[1:] - v[:-1]
+        keep = cand >= self.min_share
+        if not keep.any():
+            return t0, int(np.sum(y != (s >= t0)))
+        cand, gap = cand[keep], gap[keep]
+        # errors(t) = #(y and s < t) + #(not y and s >= t)
+        miss = np.searchsorted(np.sort(s[y]), cand, side="left")
+        fa = (~y).sum() - np.searchsorted(np.sort(s[~y]), cand, side="left")
+        err = miss + fa
+        best = np.flatnonzero(err == err.min())
+        return float(cand[best[np.argmax(gap[best])]]), int(err.min())
+
     def fit_thresholds(self, shares: np.ndarray, truth: np.ndarray) -> np.ndarray:
         """Learn one share threshold per word from described observations.
 
@@ -127,33 +207,46 @@ class GaussianWords:
         half-way between consecutive observed shares, and among equally good ones the
         one in the widest gap (largest margin). Never below ``min_share``. Stored in
         ``thresholds_`` and used by :meth:`said`.
+
+        ``shares`` (Q, g, K) are per-view shares (``views`` other than ``"pool"``): the
+        statistic thresholded is then the share reached by half of the views
+        (``"majority"``) or, for ``"learned"``, by the fraction of views in
+        :data:`VIEW_FRACTIONS` with the fewest errors (nearest one half among ties),
+        stored in ``fractions_``.
         """
-        q_n, k_n = shares.shape
+        truth = np.asarray(truth, dtype=bool)
+        if shares.ndim == 2:
+            k_n = shares.shape[1]
+            thr = np.array(
+                [self._best_threshold(shares[:, k], truth[:, k])[0] for k in range(k_n)]
+            )
+            self.thresholds_ = thr
+            self.fractions_ = None
+            return thr
+        k_n = shares.shape[2]
+        fracs = VIEW_FRACTIONS if self.views == "learned" else (0.5,)
+        best_err = np.full(k_n, np.inf)
+        best_gap = np.full(k_n, np.inf)
         thr = np.full(k_n, max(self.min_share, 1e-12))
-        for k in range(k_n):
-            s = shares[:, k]
-            y = truth[:, k]
-            v = np.unique(np.concatenate([[0.0], s, [1.0]]))
-            if v.size < 2:
-                continue
-            cand = 0.5 * (v[:-1] + v[1:])
-            gap = v[1:] - v[:-1]
-            keep = cand >= self.min_share
-            if not keep.any():
-                continue
-            cand, gap = cand[keep], gap[keep]
-            # errors(t) = #(y and s < t) + #(not y and s >= t)
-            miss = np.searchsorted(np.sort(s[y]), cand, side="left")
-            fa = (~y).sum() - np.searchsorted(np.sort(s[~y]), cand, side="left")
-            err = miss + fa
-            best = np.flatnonzero(err == err.min())
-            thr[k] = cand[best[np.argmax(gap[best])]]
+        frac = np.full(k_n, 0.5)
+        for f in fracs:
+            st = self.view_statistic(shares, f)
+            for k in range(k_n):
+                t, e = self._best_threshold(st[:, k], truth[:, k])
+                gap = abs(f - 0.5)
+                if e < best_err[k] or (e == best_err[k] and gap < best_gap[k]):
+                    best_err[k], best_gap[k], thr[k], frac[k] = e, gap, t, f
         self.thresholds_ = thr
+        self.fractions_ = frac
         return thr
 
     def said(self, shares: np.ndarray) -> np.ndarray:
         """Which words are said: share > 0 and >= the word's threshold (``min_share``, or
-        the learned ``thresholds_``)."""
+        the learned ``thresholds_``). Per-view shares (Q, g, K) are first reduced to the
+        share reached by the word's fraction of views (one half unless learned)."""
+        if shares.ndim == 3:
+            f = getattr(self, "fractions_", None)
+            shares = self.view_statistic(shares, 0.5 if f is None else f)
         t = getattr(self, "thresholds_", None)
         if t is None:
             return (shares > 0) & (shares >= self.min_share)
@@ -166,6 +259,10 @@ class GaussianWords:
             "min_share": self.min_share,
             "prior": self.prior,
             "learn": self.learn_thresholds,
+            "views": self.views,
+            "fractions": None
+            if getattr(self, "fractions_", None) is None
+            else [float(f) for f in self.fractions_],
             "means": self.means_.tolist(),
             "vars": self.vars_.tolist(),
             "present": self.present_.tolist(),
@@ -177,7 +274,8 @@ class GaussianWords:
 
     @classmethod
     def from_dict(cls, d: dict) -> GaussianWords:
-        c = cls(d["var_floor"], d["reject"], d["min_share"], d["prior"], d.get("learn", False))
+        c = cls(d["var_floor"], d["reject"], d["min_share"], d["prior"], d.get("learn", False),
+                d.get("views", "pool"))
         c.means_ = np.array(d["means"], dtype=float).reshape(len(d["present"]), -1)
         c.vars_ = np.array(d["vars"], dtype=float).reshape(c.means_.shape)
         c.present_ = np.array(d["present"], dtype=bool)
@@ -186,6 +284,8 @@ class GaussianWords:
         t = d.get("thresholds")
         if t is not None:
             c.thresholds_ = np.array([np.inf if v is None else v for v in t], dtype=float)
+        f = d.get("fractions")
+        c.fractions_ = None if f is None else np.array(f, dtype=float)
         dim = c.means_.shape[1]
         c._thr = None if c.reject is None else float(chi2.ppf(c.reject, dim))
         return c
@@ -251,7 +351,7 @@ class KernelWords(GaussianWords):
     @classmethod
     def from_dict(cls, d: dict) -> KernelWords:
         g = GaussianWords.from_dict(d)
-        c = cls(g.var_floor, g.reject, g.min_share, g.prior, g.learn_thresholds,
+        c = cls(g.var_floor, g.reject, g.min_share, g.prior, g.learn_thresholds, g.views,
                 d["bandwidth"])
         c.__dict__.update({k: v for k, v in g.__dict__.items() if k.endswith("_") or k == "_thr"})
         dim = c.means_.shape[1]

@@ -9,8 +9,18 @@ so a segment is dropped when it touches the image border *and* is near-black
 (``L* < 20`` and chroma ``C*ab < 12``); dark parts of the object inside the image (black
 print, the camouflage) are kept. Segments under ``min_area`` of the object's pixels are
 dropped (noise). The segments of all views used are then pooled and merged greedily,
-largest first, into colour clusters no wider than ``merge`` ΔE (area-weighted means):
+largest first, into colour clusters no wider than ``merge`` (area-weighted means):
 these clusters are the observation's features, their area shares its weights.
+
+Two feature sets (:data:`COIL_FEATURES`):
+
+- ``"thesis"``: the above in CIELAB, one weight per cluster (its area over all views);
+- ``"default"`` (issue 5): colours in the *shading-normalised* space of
+  :func:`feature_space` (the shaded side of a coloured object keeps its chromaticity),
+  the turntable seen through holes dropped too (``holes``), and each cluster's area kept
+  *per view* (weights ``(n, views)``), so that the learner can describe every view on
+  its own and say the words of the majority of views
+  (:class:`~.classifier.GaussianWords`, ``views="majority"``).
 
 The tags (``tags-train.csv``) give the words; ``TAGS.md`` gives the protocol: 38 training
 objects, accuracy estimated by cross-validation over objects (the held-out objects are
@@ -42,6 +52,9 @@ __all__ = [
     "object_features",
     "rgb_to_lab",
     "lab_to_rgb",
+    "feature_space",
+    "merge_clusters",
+    "COIL_FEATURES",
 ]
 
 COLOUR_WORDS = ("black", "blue", "gray", "green", "red", "white", "yellow")
@@ -73,6 +86,24 @@ COLOUR_SEGMENTATION = {
 }
 BG_L = 20.0
 BG_CHROMA = 12.0
+# The turntable seen through a hole (a handle) does not touch the border; it is darker and
+# greyer than any black print of the tagged objects (L* >= 15, measured on views 0°).
+HOLE_L = 13.0
+HOLE_CHROMA = 6.0
+# Lightness normalisation of the "shade" feature space (feature_space).
+L_REF = 60.0
+L_DARK = 30.0
+
+# The two feature sets: "thesis" = CIELAB means of the segments, all views pooled;
+# "default" = shading-normalised chromaticity, lightness at half weight (k_L = 2 of
+# CIE94 / CIEDE2000: shading moves L* far more than the surface colour does), holes
+# dropped, per-view areas kept.
+COIL_FEATURES: dict[str, dict] = {
+    "thesis": dict(space="lab", holes=False, per_view=False, delta=SEG_DELTA,
+                   min_area=0.003, merge=8.0, k_l=1.0),
+    "default": dict(space="shade", holes=True, per_view=True, delta=SEG_DELTA,
+                    min_area=0.003, merge=8.0, k_l=2.0),
+}
 
 
 def default_coil_dir() -> Path:
@@ -139,7 +170,12 @@ def load_tags(coil_dir: str | Path | None = None) -> list[CoilObject]:
 
 
 def segment_features(
-    image: np.ndarray, labels: np.ndarray, *, bg_l: float = BG_L, bg_chroma: float = BG_CHROMA
+    image: np.ndarray,
+    labels: np.ndarray,
+    *,
+    bg_l: float = BG_L,
+    bg_chroma: float = BG_CHROMA,
+    holes: bool = False,
 ) -> tuple[np.ndarray, np.ndarray]:
     """CIELAB mean and pixel count of each object segment (background rule applied).
 
@@ -159,37 +195,102 @@ def segment_features(
     border[np.unique(np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]]))] = True
     chroma = np.hypot(lab[:, 1], lab[:, 2])
     bg = border & (lab[:, 0] < bg_l) & (chroma < bg_chroma)
+    if holes:
+        bg |= (lab[:, 0] < HOLE_L) & (chroma < HOLE_CHROMA)
     keep = ~bg & (cnt > 0)
     return lab[keep], cnt[keep]
+
+
+def feature_space(lab: np.ndarray, space: str = "lab", k_l: float = 1.0) -> np.ndarray:
+    """CIELAB colours (..., 3) in the feature space the colour words are learned in.
+
+    ``"lab"``: CIELAB itself (thesis). ``"shade"``: L* with a* and b* divided by the
+    lightness, ``a' = a* x (L_REF + 16) / (max(L*, L_DARK) + 16)``: a shading factor s
+    multiplies X, Y, Z, hence both L* + 16 and a*, b* by s^(1/3) (the cube root of
+    CIELAB), so a'/b' stay put when a surface turns away from the lamp and only L*
+    moves; the shaded side of a yellow duck keeps the chromaticity of its lit side
+    instead of drifting towards "black". L_REF = 60 leaves mid-tones unchanged;
+    below L_DARK = 30 the ratio is frozen, because the chromaticity of near-black
+    pixels is noise.
+
+    ``k_l`` divides the lightness axis (the parametric factor k_L of CIE94 / CIEDE2000,
+    2 for textiles): distances then weigh a lightness difference less than a
+    chromaticity difference.
+    """
+    lab = np.asarray(lab, dtype=float)
+    if space == "lab":
+        out = lab.copy()
+        out[..., 0] /= k_l
+        return out
+    if space != "shade":
+        raise ValueError(f"unknown colour feature space {space!r}: 'lab' or 'shade'")
+    L = lab[..., 0]
+    f = (L_REF + 16.0) / (np.maximum(L, L_DARK) + 16.0)
+    return np.stack([L / k_l, lab[..., 1] * f, lab[..., 2] * f], axis=-1)
 
 
 def merge_clusters(
     lab: np.ndarray, area: np.ndarray, merge: float = 8.0
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Greedy area-weighted merge of colours closer than ``merge`` ΔE (largest first)."""
-    order = np.argsort(-area, kind="stable")
+    """Greedy area-weighted merge of colours closer than ``merge`` ΔE (largest first).
+
+    ``area`` is ``(n,)`` or per view ``(n, g)``: the per-view areas of merged colours add
+    up, so a cluster remembers how much of each view it covers."""
+    area = np.asarray(area, dtype=float)
+    tot = area.sum(axis=1) if area.ndim == 2 else area
+    order = np.argsort(-tot, kind="stable")
     cents: list[np.ndarray] = []
     ws: list[float] = []
+    members: list[list[int]] = []
     for i in order:
-        x, a = lab[i], area[i]
+        x, a = lab[i], tot[i]
         if cents:
             c = np.array(cents)
             d = np.linalg.norm(c - x, axis=1)
             j = int(np.argmin(d))
             if d[j] < merge:
-                tot = ws[j] + a
-                cents[j] = (cents[j] * ws[j] + x * a) / tot
-                ws[j] = tot
+                t = ws[j] + a
+                cents[j] = (cents[j] * ws[j] + x * a) / t if t > 0 else cents[j]
+                ws[j] = t
+                members[j].append(int(i))
                 continue
         cents.append(x.astype(float))
         ws.append(float(a))
-    return np.array(cents).reshape(-1, 3), np.array(ws)
+        members.append([int(i)])
+    c = np.array(cents).reshape(-1, lab.shape[1] if lab.ndim == 2 else 3)
+    if area.ndim == 1:
+        return c, np.array(ws)
+    return c, np.array([area[m].sum(axis=0) for m in members]).reshape(-1, area.shape[1])
 
 
 def image_features(
-    image: np.ndarray, *, delta: float = SEG_DELTA, min_area: float = 0.003
+    image: np.ndarray, *, features: str = "default", **overrides
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Segments of one image of an object: CIELAB means and area shares (sum 1)."""
+    """Segments of one image of an object: colours in the feature space of the feature
+    set ``features`` (:data:`COIL_FEATURES`, :func:`feature_space`) and area shares
+    (sum 1). ``overrides`` replace single parameters (``space``, ``k_l``, ``holes``,
+    ``delta``, ``min_area``; the others concern several views and are ignored).
+
+    ``holes``: also drop segments of the turntable's colour that do not touch the border
+    (``L* < HOLE_L``, ``C*ab < HOLE_CHROMA``): the background seen through a mug's handle."""
+    p = _feature_params(features, overrides)
+    lab, share = _lab_segments(image, float(p["delta"]), float(p["min_area"]), bool(p["holes"]))
+    return feature_space(lab, p["space"], p["k_l"]), share
+
+
+def _feature_params(features: str, overrides: dict) -> dict:
+    if features not in COIL_FEATURES:
+        raise ValueError(f"unknown COIL feature set {features!r}: {sorted(COIL_FEATURES)}")
+    p = {**COIL_FEATURES[features], **overrides}
+    unknown = set(p) - set(COIL_FEATURES["default"])
+    if unknown:
+        raise TypeError(f"unknown feature parameter(s) {sorted(unknown)}")
+    return p
+
+
+def _lab_segments(
+    image: np.ndarray, delta: float, min_area: float, holes: bool
+) -> tuple[np.ndarray, np.ndarray]:
     from dataclasses import fields
 
     from .. import segment
@@ -198,7 +299,7 @@ def image_features(
     known = {f.name for f in fields(PerceptionConfig)}
     params = {k: v for k, v in COLOUR_SEGMENTATION.items() if k in known}
     labels = segment(image, delta=delta, **params)
-    lab, area = segment_features(image, labels)
+    lab, area = segment_features(image, labels, holes=holes)
     if area.size == 0 or area.sum() <= 0:
         return np.zeros((0, 3)), np.zeros(0)
     share = area / area.sum()
@@ -206,11 +307,13 @@ def image_features(
     return lab[keep], share[keep] / share[keep].sum()
 
 
-@lru_cache(maxsize=4096)
-def _view_features(path: str, delta: float, min_area: float) -> tuple[np.ndarray, np.ndarray]:
+@lru_cache(maxsize=8192)
+def _view_segments(
+    path: str, delta: float, min_area: float, holes: bool
+) -> tuple[np.ndarray, np.ndarray]:
     from .. import load_image
 
-    return image_features(load_image(path), delta=delta, min_area=min_area)
+    return _lab_segments(load_image(path), delta, min_area, holes)
 
 
 def object_features(
@@ -218,27 +321,41 @@ def object_features(
     views: Sequence[int] = tuple(range(0, 360, 30)),
     *,
     coil_dir: str | Path | None = None,
-    delta: float = SEG_DELTA,
-    min_area: float = 0.003,
-    merge: float = 8.0,
+    features: str = "default",
+    **overrides,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Features of a COIL object: colour clusters over ``views`` (angles in degrees).
 
+    Parameters
+    ----------
+    features : {"default", "thesis"}
+        Base parameter set (:data:`COIL_FEATURES`); ``overrides`` (``space``, ``holes``,
+        ``per_view``, ``delta``, ``min_area``, ``merge``) replace single parameters.
+
     Returns
     -------
-    lab : (n, 3) CIELAB cluster means; weights : (n,) area shares summing to 1.
+    x : (n, 3) cluster colours in the feature space;
+    weights : (n,) area shares summing to 1, or with ``per_view`` (n, len(views)): the
+        share of each view each cluster covers (each view's column sums to 1/len(views)).
     """
+    p = _feature_params(features, overrides)
     d = Path(coil_dir) if coil_dir is not None else default_coil_dir()
     labs, ws = [], []
-    for v in views:
-        p = d / f"obj{number}__{v}.png"
-        if not p.is_file():
-            raise DatasetError(f"missing COIL image {p}")
-        lab, w = _view_features(str(p), float(delta), float(min_area))
+    g_n = len(views)
+    for g, v in enumerate(views):
+        path = d / f"obj{number}__{v}.png"
+        if not path.is_file():
+            raise DatasetError(f"missing COIL image {path}")
+        lab, w = _view_segments(str(path), float(p["delta"]), float(p["min_area"]),
+                                bool(p["holes"]))
+        wv = np.zeros((len(w), g_n))
+        wv[:, g] = w / g_n
         labs.append(lab)
-        ws.append(w / len(views))
+        ws.append(wv)
     lab = np.concatenate(labs)
     w = np.concatenate(ws)
     if lab.size == 0:
         raise DatasetError(f"object {number}: no object segment in the views {list(views)}")
-    return merge_clusters(lab, w, merge)
+    x = feature_space(lab, p["space"], p["k_l"])
+    c, cw = merge_clusters(x, w, p["merge"])
+    return (c, cw) if p["per_view"] else (c, cw.sum(axis=1))

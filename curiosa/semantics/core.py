@@ -31,6 +31,8 @@ __all__ = [
     "Corpus",
     "detect_ambiguity",
     "check_words",
+    "check_features",
+    "view_weights",
 ]
 
 
@@ -78,7 +80,13 @@ def check_features(
     features: object, weights: object = None, dim: int | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
     """Validate a feature matrix ``(n, d)`` (a single ``(d,)`` vector is one feature) and
-    optional non-negative weights ``(n,)`` (default 1 each). Returns float64 copies."""
+    optional non-negative weights (default 1 each). Returns float64 copies.
+
+    Weights are ``(n,)`` (the area of each feature) or ``(n, g)``: the area of each
+    feature in each of ``g`` views of the subject (so that a description rule can look
+    at every view separately, see :class:`~.classifier.GaussianWords`). A ``(n, g)``
+    matrix with ``n == 1`` or ``g == 1`` stays two-dimensional.
+    """
     try:
         x = np.array(features, dtype=float)
     except (TypeError, ValueError) as exc:
@@ -99,14 +107,24 @@ def check_features(
         w = np.ones(len(x))
     else:
         try:
-            w = np.array(weights, dtype=float).reshape(-1)
+            w = np.array(weights, dtype=float)
         except (TypeError, ValueError) as exc:
             raise ObservationError(f"weights must be numeric: {exc}") from None
-        if w.shape != (len(x),):
-            raise ObservationError(f"{len(x)} feature(s) but {w.size} weight(s)")
+        if w.ndim == 2 and w.shape[0] == len(x) and w.shape[1] >= 1:
+            pass
+        else:
+            w = w.reshape(-1)
+            if w.shape != (len(x),):
+                raise ObservationError(f"{len(x)} feature(s) but {w.size} weight(s)")
         if not np.all(np.isfinite(w)) or np.any(w < 0) or w.sum() <= 0:
             raise ObservationError("weights must be finite, >= 0 and not all zero")
     return x, w
+
+
+def view_weights(w: np.ndarray) -> np.ndarray:
+    """``(n, g)`` per-view weights from ``(n,)`` (one view) or ``(n, g)`` weights."""
+    w = np.asarray(w, dtype=float)
+    return w[:, None] if w.ndim == 1 else w
 
 
 @dataclass(frozen=True)
@@ -118,9 +136,10 @@ class Observation:
     features : (n, d) float ndarray
     utterances : tuple of str
         The tutor's words, sorted.
-    weights : (n,) float ndarray
-        How much of the subject each feature covers (e.g. the segment's area); used by the
-        default classifier to keep small impertinent features from producing words.
+    weights : (n,) or (n, g) float ndarray
+        How much of the subject each feature covers (e.g. the segment's area), overall or
+        in each of g views; used by the default classifier to keep small impertinent
+        features from producing words.
     """
 
     features: np.ndarray
@@ -205,6 +224,9 @@ class Corpus:
         ``U``, sorted.
     X : (N, d) features of all observations, stacked; ``w`` (N,) their weights, each
         observation's weights normalised to sum 1; ``obs`` (N,) observation index.
+    wv : (N, G) float
+        Per-view weights (G = the most views of any observation; zero-padded), each
+        observation's normalised to sum 1 (``w = wv.sum(axis=1)``).
     U : (Q, K) bool
         ``U[q, k]``: word k was said in observation q.
     allowed : (N, K) bool
@@ -220,7 +242,12 @@ class Corpus:
         index = {w: k for k, w in enumerate(self.words)}
         q_n = len(observations)
         self.X = np.concatenate([o.features for o in observations])
-        self.w = np.concatenate([o.weights / o.weights.sum() for o in observations])
+        vw = [view_weights(o.weights) for o in observations]
+        g_n = max(v.shape[1] for v in vw)
+        self.wv = np.concatenate(
+            [np.pad(v / v.sum(), ((0, 0), (0, g_n - v.shape[1]))) for v in vw]
+        )
+        self.w = self.wv.sum(axis=1)
         self.obs = np.concatenate(
             [np.full(len(o.features), q, dtype=np.int64) for q, o in enumerate(observations)]
         )

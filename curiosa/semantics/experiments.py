@@ -25,6 +25,7 @@ from .coil import (
     WORD_RGB,
     CoilObject,
     default_coil_dir,
+    feature_space,
     lab_to_rgb,
     load_tags,
     object_features,
@@ -50,12 +51,23 @@ class CoilData:
     seconds: float
 
     @classmethod
-    def load(cls, coil_dir: str | Path | None = None, views: Sequence[int] | None = None):
+    def load(
+        cls,
+        coil_dir: str | Path | None = None,
+        views: Sequence[int] | None = None,
+        features: str = "default",
+        **overrides,
+    ) -> CoilData:
+        """Features of every tagged object (:func:`~.coil.object_features` with the
+        feature set ``features`` and ``overrides``)."""
         d = Path(coil_dir) if coil_dir is not None else default_coil_dir()
         objs = load_tags(d)
         t0 = time.perf_counter()
-        kw = {} if views is None else {"views": tuple(views)}
-        feats = {o.number: object_features(o.number, coil_dir=d, **kw) for o in objs}
+        kw = dict(overrides) if views is None else {"views": tuple(views), **overrides}
+        feats = {
+            o.number: object_features(o.number, coil_dir=d, features=features, **kw)
+            for o in objs
+        }
         return cls(objs, feats, time.perf_counter() - t0)
 
     def words(self, task: str) -> list[str]:
@@ -261,16 +273,22 @@ def load_wcs(wcs_dir: str | Path | None = None) -> dict:
     return {"row": np.array(rows), "col": np.array(cols), "lab": np.array(labs)}
 
 
-def wcs_names(learner, wcs: dict) -> list[str | None]:
-    """The word the learner gives each chip (one feature per chip), None if unnamed."""
-    return [w for w, _ in learner.classify(wcs["lab"])]
+def wcs_names(learner, wcs: dict, space: str = "shade", k_l: float = 2.0) -> list[str | None]:
+    """The word the learner gives each chip (one feature per chip, its CIELAB colour in
+    the learner's feature space, :func:`~.coil.feature_space`), None if unnamed."""
+    return [w for w, _ in learner.classify(feature_space(wcs["lab"], space, k_l))]
 
 
 def wcs_chart(
-    learners: dict[str, object], path: str | Path, wcs: dict | None = None
+    learners: dict[str, object],
+    path: str | Path,
+    wcs: dict | None = None,
+    space: str = "shade",
+    k_l: float = 2.0,
 ) -> tuple[Path, dict]:
     """Fig. 36: the WCS chart, then one panel per learner with each chip painted in the
-    colour of the word it is given (hatched grey when unnamed)."""
+    colour of the word it is given (hatched grey when unnamed); ``space`` and ``k_l``
+    give the feature space the learners were trained in."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -286,7 +304,7 @@ def wcs_chart(
     axes[0].set_title("World Color Survey chart (330 chips, CIELAB rendered in sRGB)")
     names_out = {}
     for ax, (title, lr) in zip(axes[1:], learners.items(), strict=False):
-        names = wcs_names(lr, wcs)
+        names = wcs_names(lr, wcs, space, k_l)
         names_out[title] = names
         g = np.full((10, 41, 3), 255, np.uint8)
         for r, c, nm in zip(wcs["row"], wcs["col"], names, strict=False):

@@ -16,9 +16,10 @@ Two configurations (spec §11):
   feature's neighbourhood was seen with the word); a word is said when the features it
   wins cover at least a per-word share of the subject's area, learned with the belief
   (margin-maximising threshold); singleton utterance sets count as disambiguating. The
-  reject option and a kernel-density classifier are available (``reject``,
-  ``classifier="kernel"``) but measured no better on COIL-100 (see
-  ``bench/results/semantics.md``, ``curiosa bench semantics``).
+  reject option, a kernel-density classifier and per-view description rules are
+  available (``reject``, ``classifier="kernel"``, ``views="majority"`` / ``"learned"``)
+  but measured no better on COIL-100 (see ``bench/results/semantics.md``,
+  ``curiosa bench semantics``).
 """
 
 from __future__ import annotations
@@ -44,6 +45,7 @@ from .core import (
     check_features,
     check_words,
     detect_ambiguity,
+    view_weights,
 )
 
 __all__ = ["WordLearner", "Question", "LEARNER_CONFIGS"]
@@ -62,6 +64,7 @@ LEARNER_CONFIGS: dict[str, dict] = {
         shared_pool=True,
         classifier="gaussian",
         bandwidth=6.0,
+        views="pool",
     ),
     "default": dict(
         proximity=20.0,
@@ -74,6 +77,7 @@ LEARNER_CONFIGS: dict[str, dict] = {
         shared_pool=False,
         classifier="gaussian",
         bandwidth=6.0,
+        views="pool",
     ),
 }
 
@@ -142,6 +146,13 @@ class WordLearner:
     shared_pool : bool
         Algorithm 5 as printed: a feature looked at by one word and rejected is lost to
         every word (thesis); False keeps one pool per word (default).
+    views : {"pool", "majority", "learned"}
+        How a subject seen in several views (per-view weights ``(n, g)``) is described:
+        all views pooled (both configs), each view described and the words of at least
+        half of the views said, or that fraction learned per word
+        (:class:`~.classifier.GaussianWords`). Per view measured worse on COIL-100 than
+        pooling (``bench/results/semantics.md``): a colour seen in a few views only (the
+        apple on one side of a mug) is still named by the tutor.
     uncertain : float
         Posterior below which a feature is "uncertain" (robot-to-human questions, §4.4).
     seed : int
@@ -178,6 +189,7 @@ class WordLearner:
         shared_pool: bool | None = None,
         classifier: str | None = None,
         bandwidth: float | None = None,
+        views: str | None = None,
         uncertain: float = 0.6,
         seed: int = 0,
     ) -> None:
@@ -199,6 +211,7 @@ class WordLearner:
         self.shared_pool = shared_pool
         self.classifier = classifier
         self.bandwidth = bandwidth
+        self.views = views
         self.uncertain = uncertain
         self.seed = seed
         self.observations_: list[Observation] = []
@@ -209,7 +222,7 @@ class WordLearner:
             "config", "population", "generations", "elite", "crossover_rate",
             "mutation_rate", "saturation", "patience", "proximity", "seed_weighted",
             "reject", "min_share", "var_floor", "singletons", "learn_thresholds", "shared_pool",
-            "classifier", "bandwidth", "uncertain", "seed",
+            "classifier", "bandwidth", "views", "uncertain", "seed",
         ]
         return {k: getattr(self, k) for k in keys}
 
@@ -221,7 +234,7 @@ class WordLearner:
         p = dict(LEARNER_CONFIGS[self.config])
         for k in (
             "seed_weighted", "min_share", "var_floor", "singletons", "learn_thresholds",
-            "shared_pool", "classifier", "bandwidth",
+            "shared_pool", "classifier", "bandwidth", "views",
         ):
             if getattr(self, k) is not None:
                 p[k] = getattr(self, k)
@@ -232,6 +245,10 @@ class WordLearner:
             raise ParameterError(f"reject must be in (0, 1) or None, got {p['reject']!r}")
         if not 0.0 <= p["min_share"] < 1.0:
             raise ParameterError(f"min_share must be in [0, 1), got {p['min_share']!r}")
+        if p["views"] not in ("pool", "majority", "learned"):
+            raise ParameterError(
+                f"views must be 'pool', 'majority' or 'learned', got {p['views']!r}"
+            )
         if p["proximity"] is not None and p["proximity"] <= 0:
             raise ParameterError(f"proximity must be > 0 or None, got {p['proximity']!r}")
         return p
@@ -268,8 +285,9 @@ class WordLearner:
             One row per feature (e.g. CIELAB mean of a segment).
         utterances : iterable of str
             The words said (non-empty, each a non-empty string).
-        weights : (n,) array-like, optional
-            Area (or any importance) of each feature; default 1 each.
+        weights : (n,) or (n, g) array-like, optional
+            Area (or any importance) of each feature, overall or in each of g views of
+            the subject; default 1 each.
 
         Raises
         ------
@@ -294,7 +312,7 @@ class WordLearner:
         t0 = time.perf_counter()
         corpus = Corpus(self.observations_)
         clf_kw = dict(reject=p["reject"], min_share=p["min_share"], var_floor=p["var_floor"],
-                      learn_thresholds=p["learn_thresholds"])
+                      learn_thresholds=p["learn_thresholds"], views=p["views"])
         if p["classifier"] == "kernel":
             clf = KernelWords(**clf_kw, bandwidth=p["bandwidth"])
         else:
@@ -345,19 +363,24 @@ class WordLearner:
         """Words for a new subject, with confidences, most confident first.
 
         Each feature is classified; a word is said when the features it wins cover at
-        least ``min_share`` of the weight. Its confidence is the weight-averaged posterior
-        of those features times the share they cover, in [0, 1].
+        least its share of the weight (``min_share`` or the learned threshold; per view
+        with ``views`` other than ``"pool"``, ``weights`` being ``(n, g)``). Its
+        confidence is the weight-averaged posterior of those features times the share
+        they cover, in [0, 1].
         """
         self._check_fitted()
         x, w = check_features(features, weights, self.dim_)
         lab, post = self.classifier_.predict(x)
-        w = w / w.sum()
-        sh = self.classifier_.shares(lab, w, np.zeros(len(x), dtype=np.int64), 1)[0]
-        said = self.classifier_.said(sh)
+        wv = view_weights(w)
+        wv = wv / wv.sum()
+        obs = np.zeros(len(x), dtype=np.int64)
+        said = self.classifier_.said(self.classifier_.describe_shares(lab, wv, obs, 1))[0]
+        w = wv.sum(axis=1)
+        sh = self.classifier_.shares(lab, w, obs, 1)[0]
         out = []
         for k in np.flatnonzero(said):
             m = lab == k
-            conf = float(np.sum(post[m] * w[m]) / np.sum(w[m]))
+            conf = float(np.sum(post[m] * w[m]) / max(np.sum(w[m]), 1e-300))
             out.append((self.words_[k], round(conf * float(min(1.0, sh[k] / 0.5)), 4)))
         out.sort(key=lambda t: (-t[1], t[0]))
         return out
@@ -449,7 +472,8 @@ class WordLearner:
         unc = []
         for q, o in enumerate(self.observations_):
             lab, post = self.classifier_.predict(o.features)
-            w = o.weights / o.weights.sum()
+            w = view_weights(o.weights).sum(axis=1)
+            w = w / w.sum()
             big = w >= 0.1
             if not big.any():
                 continue
