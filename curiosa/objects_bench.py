@@ -40,7 +40,8 @@ Measures
   (true cut-outs), then detection on held-out views restricted to one CPU core
   (``sched_setaffinity``, ``cv2.setNumThreads(1)``, one matching thread) within a 33 ms
   budget: ms per frame (mean, p95), share of frames within budget, detection rate under
-  the budget and without it.
+  the budget and without it; for SIFT also with the frame's keypoints computed on a
+  0.75x frame (the cheaper setting, fewer detections).
 """
 
 from __future__ import annotations
@@ -280,9 +281,14 @@ def _scale_test(views, n_scale, pool_objs, bg_test, rng, methods, progress) -> d
     old_threads = cv2.getNumThreads()
     cpus = _one_core()
     cv2.setNumThreads(1)
+    variants = [(m, m, {}) for m in methods]
+    if "sift" in methods:  # the cheaper setting: frame keypoints on a 0.75x frame
+        variants.insert(methods.index("sift") + 1, ("sift, frame x0.75", "sift",
+                                                    {"frame_scale": 0.75}))
+    out["variants"] = [name for name, _, _ in variants]
     try:
-        for method in methods:
-            det = KeypointDetector(method, budget_ms=33.0, threads=1)
+        for name, method, kw in variants:
+            det = KeypointDetector(method, budget_ms=33.0, threads=1, **kw)
             for o in objs:
                 pairs = [views(o, a) for a in LEARN_ANGLES]
                 det.add(train_object(o, [c for c, _ in pairs], [m for _, m in pairs],
@@ -301,7 +307,7 @@ def _scale_test(views, n_scale, pool_objs, bg_test, rng, methods, progress) -> d
                 det.detect(s.image, budget_ms=None)
                 cpu.append(det.last_stats.cpu_ms)
                 cpu_within += det.last_stats.cpu_ms <= 33.0
-            out[method] = {
+            out[name] = {
                 "templates": sum(len(m.templates) for m in det.models.values()),
                 "cpu_ms_per_frame_full_search_mean": round(float(np.mean(cpu)), 1),
                 "cpu_ms_per_frame_full_search_p95": round(float(np.percentile(cpu, 95)), 1),
@@ -501,7 +507,7 @@ def _markdown(r: dict, methods) -> str:
         "full search (%) |",
         "|---|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
-    for m in methods:
+    for m in fb.get("variants", methods):
         b = fb[m]
         lines.append(f"| {m} | {b['templates']} | {b['cpu_ms_per_frame_full_search_mean']} / "
                      f"{b['cpu_ms_per_frame_full_search_p95']} | "

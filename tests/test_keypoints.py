@@ -115,3 +115,88 @@ def test_bad_parameters():
         KeypointDetector(min_matches=3, min_inliers=3)
     with pytest.raises(ParameterError):
         KeypointDetector().detect(np.zeros((10, 10, 4), np.uint8))
+
+
+def _rot_scale(deg: float, s: float, tx: float = 5.0, ty: float = -3.0) -> np.ndarray:
+    c, si = s * np.cos(np.radians(deg)), s * np.sin(np.radians(deg))
+    return np.array([[c, -si, tx], [si, c, ty], [0.0, 0.0, 1.0]])
+
+
+def test_pose_check_keeps_matches_that_agree_with_the_transform():
+    from curiosa.detectors.keypoints import _pose_consistent
+
+    H = _rot_scale(30.0, 2.0)
+    src = np.array([[10.0, 4.0], [200.0, 3.0], [350.0, 8.0], [0.0, 4.0], [np.nan, np.nan]],
+                   np.float32)
+    dst = np.array([[40.0, 8.5],    # turned by 30°, twice the size: agrees
+                    [225.0, 5.5],   # 25° and 1.83x: within 30° and 1.6 x 2
+                    [200.0, 16.0],  # turned by -150°: a chance match
+                    [30.0, 2.0],    # right turn, a quarter of the predicted size
+                    [123.0, 9.0]],  # no stored attributes: passes
+                   np.float32)
+    assert _pose_consistent(H, src, dst).tolist() == [True, True, False, False, True]
+
+
+def test_pose_cluster_keeps_the_most_voted_pose_per_template():
+    from curiosa.detectors.keypoints import _pose_cluster
+
+    rng = np.random.default_rng(0)
+    n_true, n_clutter = 7, 9
+    # template 0: 7 matches turned by ~100° at ~1.5x and 9 scattered ones; template 1: 3
+    src = np.column_stack([rng.uniform(0, 360, n_true + n_clutter + 3),
+                           rng.uniform(2, 6, n_true + n_clutter + 3)]).astype(np.float32)
+    dst = src.copy()
+    dst[:n_true, 0] = (src[:n_true, 0] + 100 + rng.uniform(-4, 4, n_true)) % 360
+    dst[:n_true, 1] = src[:n_true, 1] * 1.5 * rng.uniform(0.95, 1.05, n_true)
+    k = np.arange(n_clutter)
+    dst[n_true:n_true + n_clutter, 0] = (src[n_true:n_true + n_clutter, 0] + 40 * k) % 360
+    dst[n_true:n_true + n_clutter, 1] = src[n_true:n_true + n_clutter, 1] * 2.0 ** (k % 5 - 2)
+    tid = np.r_[np.zeros(n_true + n_clutter, np.int64), np.ones(3, np.int64)]
+    keep = _pose_cluster(tid, src, dst, 2)
+    assert keep[:n_true].all()
+    assert keep[n_true:n_true + n_clutter].sum() <= 2  # clutter that lands in the cell
+    assert keep[-3:].sum() >= 1  # every template keeps its best cell
+
+
+def test_keypoint_attributes_are_kept_and_old_models_still_load():
+    pairs = [view(16, a) for a in LEARN]
+    m = train_object(7, [c for c, _ in pairs], [k for _, k in pairs])
+    t = m.templates[0]
+    assert t.angles is not None and t.scales is not None
+    assert len(t.angles) == len(t.scales) == len(t)
+    assert np.all((t.angles >= 0) & (t.angles < 360)) and np.all(t.scales > 0)
+    m2 = ObjectModel.from_bytes(m.to_bytes())
+    np.testing.assert_array_equal(m2.templates[0].angles, t.angles)
+    # a model saved before the attributes were kept: no pose check, still detected
+    for tt in m.templates:
+        tt.angles = tt.scales = None
+    old = ObjectModel.from_bytes(m.to_bytes())
+    assert old.templates[0].angles is None
+    det = KeypointDetector(budget_ms=None)
+    det.add(old)
+    assert any(d.label == 7 for d in det.detect(scene(16, 10, None, 0, seed=2).image))
+
+
+def test_homography_geometry_option():
+    det = _trained("sift", geometry="homography", min_matches=8, min_inliers=6)
+    s = scene(16, 10, None, 0, seed=2)
+    assert any(d.label == 16 for d in det.detect(s.image))
+    with pytest.raises(ParameterError):
+        KeypointDetector(geometry="affine")
+
+
+def test_inlier_share_counts_the_matches_before_pose_clustering():
+    pairs = [view(16, a) for a in LEARN]
+    det = KeypointDetector(budget_ms=None)
+    det.fit_object(7, [c for c, _ in pairs], [k for _, k in pairs])
+    t = det.models[7].templates[0]
+    H = _rot_scale(10.0, 1.2, 60.0, 40.0)
+    n = 12
+    src = np.hstack([t.points[:n], np.column_stack([t.angles[:n], t.scales[:n]])])
+    dst_xy = src[:, :2] @ H[:2, :2].T + H[:2, 2]
+    dst = np.hstack([dst_xy, np.column_stack([(t.angles[:n] + 10.0) % 360, t.scales[:n] * 1.2])])
+    src, dst = src.astype(np.float32), dst.astype(np.float32)
+    status, d = det._verify(7, 0, src, dst, (480, 640, 3), n, None)
+    assert status == "tried" and d is not None and d.inliers == n
+    # the same 12 agreeing matches among 100 the template drew: a chance pose
+    assert det._verify(7, 0, src, dst, (480, 640, 3), 200, None)[1] is None

@@ -15,8 +15,10 @@ Detection in a frame:
    clearly nearer than the nearest one of any *other object*; with
    ``strategy="templates"`` (the thesis's scheme) each template is brute-force matched
    and a match kept when the nearest frame descriptor is clearly nearer than the second;
-3. with at least ``min_matches`` matches, a homography template -> frame is fitted with
-   RANSAC; the detection is accepted when at least ``min_inliers`` matches agree and the
+3. with at least ``min_matches`` matches, a similarity (or homography) template -> frame
+   is fitted with RANSAC; inliers whose keypoint orientation and size disagree with the
+   transform are dropped (Lowe 2004's pose consistency: a true match predicts the pose
+   on its own); the detection is accepted when at least ``min_inliers`` matches agree and the
    template's outline, projected through the homography, is a plausible object (convex,
    not folded, not degenerate, scale within ``scale_range`` of the template's size);
 4. the projected outline (the fragment's contour) and its bounding box are the detection.
@@ -59,11 +61,24 @@ METHODS = ("sift", "orb")
 # SIFT contrast threshold: lower than Lowe's 0.04 because fragments are small and many
 # household objects are weakly textured (measured on COIL-100: see bench/results).
 SIFT_CONTRAST = 0.02
+# Scales per octave: 2 instead of Lowe's 3 costs a third less and, on COIL views composited
+# into clutter (tuned on learning views only), detected as many objects or more.
+SIFT_LAYERS = 2
+# Ratio-test defaults per method, tuned on COIL learning views only (templates from
+# views 0°, 40°, ..., tests on 20°, 60°, ... on learning backgrounds; bench/results).
+DEFAULT_RATIO = {"sift": 0.95, "orb": 0.8}
+#: RANSAC inliers needed by default: ORB's binary descriptors collide more often, so
+#: four chance inliers through clutter are common (1.3 % false positives in
+#: ``bench objects``); six keep it under the thesis's 0.5 %.
+DEFAULT_MIN_INLIERS = {"sift": 4, "orb": 6}
+LEGACY_RATIO = 0.85
 
 
 def _make_extractor(method: str, nfeatures: int):
     if method == "sift":
-        return cv2.SIFT_create(nfeatures=nfeatures, contrastThreshold=SIFT_CONTRAST)
+        return cv2.SIFT_create(
+            nfeatures=nfeatures, nOctaveLayers=SIFT_LAYERS, contrastThreshold=SIFT_CONTRAST
+        )
     if method == "orb":
         # small fast threshold and edge margin: fragments are small
         return cv2.ORB_create(
@@ -108,12 +123,18 @@ class Template:
     outline : (m, 2) float32
         The fragment's outer contour (simplified), in crop coordinates; the crop's
         rectangle when no mask was given.
+    angles, scales : (n,) float32 or None
+        Keypoint orientations (degrees) and sizes (crop pixels), used to check that
+        matches agree with the fitted transform; None for models saved before they were
+        kept (the check is then skipped).
     """
 
     points: np.ndarray
     descriptors: np.ndarray
     size: tuple[int, int]
     outline: np.ndarray
+    angles: np.ndarray | None = None
+    scales: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.points)
@@ -155,6 +176,9 @@ class ObjectModel:
             arrays[f"d{i}"] = t.descriptors
             arrays[f"s{i}"] = np.array(t.size, np.int32)
             arrays[f"o{i}"] = t.outline
+            if t.angles is not None and t.scales is not None:
+                arrays[f"a{i}"] = t.angles
+                arrays[f"z{i}"] = t.scales
         arrays["meta"] = np.frombuffer(json.dumps(meta).encode(), np.uint8)
         buf = io.BytesIO()
         np.savez_compressed(buf, **arrays)
@@ -171,7 +195,14 @@ class ObjectModel:
         if meta.get("format") != "curiosa-keypoints-1":
             raise ParameterError(f"unknown keypoint model format {meta.get('format')!r}")
         temps = [
-            Template(z[f"p{i}"], z[f"d{i}"], tuple(int(v) for v in z[f"s{i}"]), z[f"o{i}"])
+            Template(
+                z[f"p{i}"],
+                z[f"d{i}"],
+                tuple(int(v) for v in z[f"s{i}"]),
+                z[f"o{i}"],
+                z[f"a{i}"] if f"a{i}" in z.files else None,
+                z[f"z{i}"] if f"z{i}" in z.files else None,
+            )
             for i in range(meta["n"])
         ]
         return cls(int(meta["label"]), meta["method"], temps)
@@ -232,9 +263,12 @@ def make_template(
         desc = np.zeros(
             (0, 128 if method == "sift" else 32), np.float32 if method == "sift" else np.uint8
         )
+        ang = sc = np.zeros(0, np.float32)
     else:
         pts = np.array([k.pt for k in kps], np.float32) / s
-    return Template(pts, desc, (w, h), _outline(mask, w, h))
+        ang = np.array([k.angle for k in kps], np.float32)
+        sc = np.array([k.size for k in kps], np.float32) / s
+    return Template(pts, desc, (w, h), _outline(mask, w, h), ang, sc)
 
 
 def train_object(
@@ -352,6 +386,87 @@ class DetectionStats:
     out_of_time: bool = False
 
 
+def _template_attrs(t: Template) -> np.ndarray:
+    """(n, 2) orientation and size of a template's keypoints (NaN when not stored)."""
+    if t.angles is None or t.scales is None or len(t.angles) != len(t.points):
+        return np.full((len(t.points), 2), np.nan, np.float32)
+    return np.stack([t.angles, t.scales], axis=1).astype(np.float32)
+
+
+def _pose_consistent(
+    H: np.ndarray,
+    src_attr: np.ndarray,
+    dst_attr: np.ndarray,
+    max_angle: float = 30.0,
+    max_scale: float = 1.6,
+) -> np.ndarray:
+    """Matches whose keypoint orientation and size changes agree with the transform.
+
+    A keypoint's orientation turns with the object and its size scales with it (Lowe
+    2004, §7.3), so a true match predicts the pose on its own: a chance match among
+    clutter that happens to land within the RANSAC threshold rarely also has the right
+    orientation and size. Matches without stored attributes (NaN) pass.
+    """
+    a = H[:2, :2] / H[2, 2]
+    rot = math.degrees(math.atan2(a[1, 0], a[0, 0]))
+    scale = math.sqrt(max(abs(float(np.linalg.det(a))), 1e-12))
+    d_ang = (dst_attr[:, 0] - src_attr[:, 0] - rot + 180.0) % 360.0 - 180.0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = dst_attr[:, 1] / (src_attr[:, 1] * scale)
+    ok = (np.abs(d_ang) <= max_angle) & (r <= max_scale) & (r >= 1.0 / max_scale)
+    return ok | np.isnan(src_attr).any(axis=1)
+
+
+# Pose-clustering cells (Lowe 2004, §7.3): 30° of rotation by one octave of scale, on
+# four grids shifted by half a cell so that a pose near a cell border is not split.
+_ROT_BIN = 30.0
+_N_ROT = 12
+
+
+def _pose_cluster(
+    tid: np.ndarray, src_attr: np.ndarray, dst_attr: np.ndarray, n_templates: int
+) -> np.ndarray:
+    """Boolean mask of the matches in each template's most voted pose cell.
+
+    Every match predicts the template's rotation (change of keypoint orientation) and
+    scale (ratio of keypoint sizes). Matches of a true detection agree; clutter matches
+    scatter. Keeping, per template, only the matches of its most populated (rotation,
+    log2 scale) cell lets RANSAC skip most clutter candidates outright and raises the
+    inlier share of the others. Matches without stored attributes (NaN) are kept.
+    """
+    n = len(tid)
+    if n == 0:
+        return np.zeros(0, bool)
+    rot = (dst_attr[:, 0] - src_attr[:, 0]) % 360.0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        lsc = np.log2(dst_attr[:, 1] / src_attr[:, 1])
+    known = np.isfinite(rot) & np.isfinite(lsc)
+    rot = np.where(known, rot, 0.0)
+    lsc = np.clip(np.where(known, lsc, 0.0), -7.9, 7.9)
+    best_count = np.zeros(n_templates, np.int64)
+    best_key = np.full(n_templates, -1, np.int64)
+    keys = []
+    for dr in (0.0, 0.5):
+        rb = np.floor(rot / _ROT_BIN + dr).astype(np.int64) % _N_ROT
+        for ds in (0.0, 0.5):
+            sb = np.floor(lsc + 8.0 + ds).astype(np.int64)  # 0..16
+            k = (tid * _N_ROT + rb) * 17 + sb
+            keys.append(k)
+            uk, inv, cnt = np.unique(k, return_inverse=True, return_counts=True)
+            t_of = uk // (_N_ROT * 17)
+            # per template, the cell with most votes on this grid
+            order = np.lexsort((-cnt, t_of))
+            t_sorted = t_of[order]
+            head = order[np.r_[True, t_sorted[1:] != t_sorted[:-1]]]
+            better = cnt[head] > best_count[t_of[head]]
+            best_count[t_of[head[better]]] = cnt[head[better]]
+            best_key[t_of[head[better]]] = uk[head[better]] + len(keys) * (1 << 40)
+    keep = np.zeros(n, bool)
+    for g, k in enumerate(keys, start=1):
+        keep |= (k + g * (1 << 40)) == best_key[tid]
+    return keep | ~known
+
+
 def _sane_homography(
     H: np.ndarray, outline: np.ndarray, max_anisotropy: float = 3.0, max_perspective: float = 2.0
 ) -> bool:
@@ -396,18 +511,25 @@ class KeypointDetector:
     Parameters
     ----------
     method : {"sift", "orb"}, default "sift"
-    ratio : float, default 0.85
+    ratio : float, optional
         Lowe's ratio test (against the nearest *other object* in the index strategy,
-        which is why it can be looser than the usual 0.75-0.8).
-    min_matches : int, default 8
-        Ratio-test matches needed before fitting a homography.
-    min_inliers : int, default 6
-        RANSAC inliers needed to accept a detection.
+        which is why it can be looser than the usual 0.75-0.8; the pose check below
+        removes what a loose ratio lets through). Default 0.95 for SIFT, 0.8 for ORB
+        (binary descriptors of small patches collide more often).
+    min_matches : int, optional
+        Ratio-test matches needed before fitting a transform; default ``min_inliers``.
+    min_inliers : int, optional
+        RANSAC inliers (pose-consistent ones when ``pose_check``) needed to accept a
+        detection; default 4 for SIFT, 6 for ORB. Small COIL-like objects at 80-120 px
+        often give only 5-10 true matches, so the old 8 matches / 6 inliers of a
+        homography missed most of them.
     min_inlier_ratio : float, default 0.2
-        ... and at least this share of the template's matches must be inliers (chance
-        homographies through clutter gather a handful of inliers among many matches).
-    ransac_threshold : float, default 5.0
-        Reprojection error (pixels) of an inlier.
+        ... and at least this share of the template's pose-clustered matches, and half
+        of it of all its ratio-test matches, must be inliers: chance transforms through
+        clutter gather a handful of inliers among many matches.
+    ransac_threshold : float, default 8.0
+        Reprojection error (pixels) of an inlier (a similarity only approximates a
+        turntable's out-of-plane rotation).
     scale_range : (float, float), default (0.25, 4.0)
         Accepted sqrt(area) ratio of the projected outline to the template.
     frame_features : int, default 1500
@@ -432,6 +554,13 @@ class KeypointDetector:
         Frames are resized by this factor before their keypoints are computed (points are
         mapped back). SIFT doubles the image internally first, so 0.5 costs about a
         quarter and mostly drops the finest, interpolated scale.
+    geometry : {"similarity", "homography"}, default "similarity"
+        Transform template -> frame fitted by RANSAC: a similarity (shift, rotation,
+        scale; two matches per hypothesis) or a homography (four per hypothesis).
+    pose_check : bool, default True
+        Count as inliers only matches whose keypoint orientation and size changes agree
+        with the fitted transform (within 30° and a factor 1.6); this is what keeps
+        false positives low with few inliers.
     guarantee_first : bool, default True
         The first (most promising) template of every object is verified even after the
         budget is spent, so that a slow machine still finds objects; later ones are
@@ -448,10 +577,10 @@ class KeypointDetector:
     def __init__(
         self,
         method: str = "sift",
-        ratio: float = 0.85,
-        min_matches: int = 8,
-        min_inliers: int = 6,
-        ransac_threshold: float = 5.0,
+        ratio: float | None = None,
+        min_matches: int | None = None,
+        min_inliers: int | None = None,
+        ransac_threshold: float = 8.0,
         scale_range: tuple[float, float] = (0.25, 4.0),
         frame_features: int = 1500,
         threads: int = 2,
@@ -462,15 +591,27 @@ class KeypointDetector:
         guarantee_first: bool = True,
         min_inlier_ratio: float = 0.2,
         frame_scale: float = 1.0,
+        geometry: str = "similarity",
+        pose_check: bool = True,
     ) -> None:
         if method not in METHODS:
             raise ParameterError(f"unknown keypoint method {method!r}; choose one of {METHODS}")
+        if ratio is None:
+            ratio = DEFAULT_RATIO[method]
+        if min_inliers is None:
+            min_inliers = DEFAULT_MIN_INLIERS[method]
+        if min_matches is None:
+            min_matches = min_inliers
         if not 0.0 < ratio < 1.0:
             raise ParameterError(f"ratio must be in (0, 1), got {ratio!r}")
         if min_inliers < 4 or min_matches < min_inliers:
             raise ParameterError("need min_matches >= min_inliers >= 4")
         if strategy not in ("index", "templates"):
             raise ParameterError(f"strategy must be 'index' or 'templates', got {strategy!r}")
+        if geometry not in ("homography", "similarity"):
+            raise ParameterError(
+                f"geometry must be 'homography' or 'similarity', got {geometry!r}"
+            )
         if threads < 1:
             raise ParameterError(f"threads must be >= 1, got {threads!r}")
         if budget_ms is not None and budget_ms <= 0:
@@ -487,6 +628,8 @@ class KeypointDetector:
         self.strategy = strategy
         self.guarantee_first = bool(guarantee_first)
         self.min_inlier_ratio = float(min_inlier_ratio)
+        self.geometry = geometry
+        self.pose_check = bool(pose_check)
         if not 0.1 <= frame_scale <= 4.0:
             raise ParameterError(f"frame_scale must be in [0.1, 4], got {frame_scale!r}")
         self.frame_scale = float(frame_scale)
@@ -540,6 +683,11 @@ class KeypointDetector:
     # -- detection ------------------------------------------------------------------
     def frame_features_of(self, image: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
         """Keypoint positions (n, 2) and descriptors of a frame."""
+        pts, desc, _ = self._frame_features(image)
+        return pts, desc
+
+    def _frame_features(self, image: np.ndarray):
+        """Positions (n, 2), descriptors, and (n, 2) orientation (degrees) and size."""
         g = _grey(image)
         if self.frame_scale != 1.0:
             interp = cv2.INTER_AREA if self.frame_scale < 1 else cv2.INTER_LINEAR
@@ -547,24 +695,46 @@ class KeypointDetector:
         with self._lock:  # feature extractors are not guaranteed thread-safe
             kps, desc = self._extractor.detectAndCompute(g, None)
         pts = np.array([k.pt for k in kps], np.float32).reshape(-1, 2) / self.frame_scale
-        return pts, desc
+        attrs = np.array([(k.angle, k.size / self.frame_scale) for k in kps], np.float32)
+        return pts, desc, attrs.reshape(-1, 2)
 
     # -- geometric verification -------------------------------------------------------
     def _verify(
-        self, label: int, rank: int, src: np.ndarray, dst: np.ndarray, shape, deadline
+        self, label: int, rank: int, src: np.ndarray, dst: np.ndarray, shape, votes, deadline
     ) -> tuple[str, Detection | None]:
+        """RANSAC and plausibility of one template's matches (``votes``: how many matches
+        the template had before pose clustering, the base of ``min_inlier_ratio``)."""
         if deadline is not None and time.perf_counter() > deadline:
             return "late", None
         t = self.models[label].templates[rank]
         if len(src) < self.min_matches:
             return "tried", None
-        H, inl = cv2.findHomography(
-            src, dst, cv2.RANSAC, self.ransac_threshold, maxIters=500, confidence=0.995
-        )
+        src_attr, dst_attr = src[:, 2:], dst[:, 2:]
+        src, dst = np.ascontiguousarray(src[:, :2]), np.ascontiguousarray(dst[:, :2])
+        if self.geometry == "similarity":
+            # 4 degrees of freedom (shift, scale, rotation): two matches make a hypothesis,
+            # so weakly textured objects with a handful of true matches can be verified,
+            # and chance agreements among clutter matches are rarer than for a homography
+            A, inl = cv2.estimateAffinePartial2D(
+                src, dst, method=cv2.RANSAC, ransacReprojThreshold=self.ransac_threshold,
+                maxIters=500, confidence=0.995, refineIters=10,
+            )
+            H = None if A is None else np.vstack([A, [0.0, 0.0, 1.0]])
+        else:
+            H, inl = cv2.findHomography(
+                src, dst, cv2.RANSAC, self.ransac_threshold, maxIters=500, confidence=0.995
+            )
         if H is None or inl is None:
             return "tried", None
+        inl = inl.ravel().astype(bool)
+        if self.pose_check:
+            inl &= _pose_consistent(H, src_attr, dst_attr)
         n_in = int(inl.sum())
-        if n_in < max(self.min_inliers, self.min_inlier_ratio * len(src)):
+        # half the share over all the template's votes: clutter inflates them when few
+        # objects compete in the ratio test
+        need = max(self.min_inliers, self.min_inlier_ratio * len(src),
+                   0.5 * self.min_inlier_ratio * votes)
+        if n_in < need:
             return "tried", None
         if not _sane_homography(H, t.outline):
             return "tried", None
@@ -594,14 +764,16 @@ class KeypointDetector:
             a, b = pair
             if a.distance < self.ratio * b.distance and a.trainIdx not in used:
                 used.add(a.trainIdx)
-                src.append(t.points[a.queryIdx])
-                dst.append(fpts[a.trainIdx])
+                src.append(a.queryIdx)
+                dst.append(a.trainIdx)
+        tp = np.hstack([t.points, _template_attrs(t)])
         return self._verify(
             label,
             rank,
-            np.asarray(src, np.float32).reshape(-1, 2),
-            np.asarray(dst, np.float32).reshape(-1, 2),
+            tp[np.asarray(src, np.int64)].reshape(-1, 4),
+            fpts[np.asarray(dst, np.int64)].reshape(-1, 4),
             shape,
+            len(src),
             deadline,
         )
 
@@ -618,7 +790,7 @@ class KeypointDetector:
                 descs.append(t.descriptors)
                 obj.append(np.full(len(t), label, np.int64))
                 tmpl.append(np.full(len(t), ti, np.int64))
-                pts.append(t.points)
+                pts.append(np.hstack([t.points, _template_attrs(t)]))
         if not descs:
             self._index = False
             return
@@ -636,9 +808,11 @@ class KeypointDetector:
         self._idx_obj = np.concatenate(obj)
         self._idx_tmpl = np.concatenate(tmpl)
         self._idx_pts = np.concatenate(pts).astype(np.float32)
+        self._idx_known = np.isfinite(self._idx_pts[:, 2:]).all(axis=1)
 
     def _index_candidates(self, fpts, fdesc, labels):
-        """Ratio-test matches grouped by template: list of (n, label, rank, src, dst)."""
+        """Ratio-test matches grouped by template: list of (n, label, rank, src, dst, votes)
+        (``votes`` counts the template's matches before pose clustering)."""
         if self._index is None:
             self._build_index()
         if self._index is False:
@@ -660,8 +834,15 @@ class KeypointDetector:
         diff = obj[:, :, None] != obj[:, None, :]
         d_other = np.where(diff, dist[:, None, :], np.inf).min(axis=2)
         kth = np.where(np.isfinite(dist), dist, -np.inf).max(axis=1, keepdims=True)
-        d_other = np.where(np.isinf(d_other), kth, d_other)
-        ok = valid & (dist < self.ratio * d_other)
+        no_other = np.isinf(d_other)
+        d_other = np.where(no_other, kth, d_other)
+        # The loose ratio needs a real competitor: with no other object among the k
+        # neighbours (few objects learned, or one object's many views) the k-th distance
+        # is only a same-object bound, and so are templates saved without keypoint
+        # attributes (no pose clustering): both keep the stricter ratio used before.
+        loose = self._idx_known[idx] & ~no_other
+        ratio = np.where(loose, self.ratio, min(self.ratio, LEGACY_RATIO))
+        ok = valid & (dist < ratio * d_other)
         if labels is not None:
             ok &= np.isin(obj, np.fromiter(labels, np.int64))
         rows, cols = np.nonzero(ok)
@@ -672,6 +853,12 @@ class KeypointDetector:
         key = rows.astype(np.int64) * len(self._tlist) + tid
         _, first = np.unique(key, return_index=True)
         rows, cols, tid = rows[first], cols[first], tid[first]
+        votes = np.bincount(tid, minlength=len(self._tlist))
+        if self.pose_check:
+            keep = _pose_cluster(
+                tid, self._idx_pts[idx[rows, cols], 2:], fpts[rows, 2:], len(self._tlist)
+            )
+            rows, cols, tid = rows[keep], cols[keep], tid[keep]
         order = np.argsort(tid, kind="stable")
         rows, cols, tid = rows[order], cols[order], tid[order]
         bounds = np.flatnonzero(np.diff(tid)) + 1
@@ -684,7 +871,7 @@ class KeypointDetector:
             label, rank = self._tlist[int(t_[0])]
             src = self._idx_pts[idx[r_, c_]]
             dst = fpts[r_]
-            out.append((len(r_), label, rank, src, dst))
+            out.append((len(r_), label, rank, src, dst, int(votes[t_[0]])))
         out.sort(key=lambda c: -c[0])
         return out
 
@@ -718,14 +905,17 @@ class KeypointDetector:
         deadline = None if budget is None else t0 + budget / 1000.0
         stats = DetectionStats()
         shape = np.shape(image)
-        fpts, fdesc = self.frame_features_of(image)
+        fpts, fdesc, fattr = self._frame_features(image)
         stats.ms_features = (time.perf_counter() - t0) * 1000.0
         stats.frame_keypoints = len(fpts)
         found: dict[int, Detection] = {}
+        fpts = np.hstack([fpts, fattr])  # x, y, angle, size: what verification needs
         if fdesc is not None and len(fpts) >= self.min_matches and self.models:
             if self.strategy == "index":
                 cands = self._index_candidates(fpts, fdesc, labels)
-                jobs = [(self._verify, (lab, r, s, d, shape), lab) for _, lab, r, s, d in cands]
+                jobs = [
+                    (self._verify, (lab, r, s, d, shape, v), lab) for _, lab, r, s, d, v in cands
+                ]
             else:
                 order = self._schedule()
                 if labels is not None:
