@@ -19,7 +19,11 @@
     mean of the neighbouring *region* (no chaining through gradual changes); tiny
     regions are folded into their nearest neighbour; a segment is salient when its mean
     saliency exceeds a multiple of the map's mean (the field's adaptive threshold); the
-    smooth centre–surround feature is evaluated on a coarse grid and interpolated.
+    smooth centre–surround feature is evaluated on a coarse grid and interpolated. The
+    fused map is also multiplied by a boundary-connectivity factor (the minimum barrier
+    distance from the image border, FastMBD in siRGB on a 50-pixel grid) and its
+    contrast enhanced by a sigmoid around its Otsu threshold (issue 3: train-split F
+    0.625 -> 0.67, MAE 0.258 -> 0.17).
 
 Functions take ``config="default"`` (or ``"thesis"``, or a :class:`PerceptionConfig`) and
 keyword overrides of single parameters.
@@ -63,6 +67,18 @@ class PerceptionConfig:
     center_prior : float
         Sigma (fraction of each side) of a centred Gaussian multiplied into the final
         map; 0 = off. Photographs and a robot's gaze both tend to centre what matters.
+    barrier : float
+        Exponent of a boundary-connectivity factor multiplied into the final map (0 =
+        off): the minimum barrier distance (FastMBD, Zhang et al. 2015) from the image
+        border in siRGB, scaled to [0, 1] (see
+        :func:`curiosa.saliency.boundary_connectivity`). Background reaches the border
+        through regions of nearly constant colour; an object is fenced off by its
+        outline.
+    barrier_grid : int
+        Long side (pixels) of the grid on which the barrier distance is computed.
+    enhance : float
+        Slope of a final contrast enhancement ``sigmoid(enhance (s - tau))`` around the
+        map's Otsu threshold tau, min–max stretched (0 = off): a flatter background.
     delta, a, b, c : float
         Segmentation threshold (0–255 units of the hybrid distance) and the chromatic
         activation parameters of Eq. 7 (a <= b, all in [0, 1]).
@@ -98,7 +114,10 @@ class PerceptionConfig:
     smooth: bool = True
     contrast: str = "border"
     center_prior: float = 0.25
-    delta: float = 15.0
+    barrier: float = 1.0
+    barrier_grid: int = 64
+    enhance: float = 20.0
+    delta: float = 12.0
     a: float = 0.0
     b: float = 0.25
     c: float = 0.85
@@ -106,7 +125,7 @@ class PerceptionConfig:
     merge: float = 1.0
     min_size: float = 0.0005
     threshold: str = "adaptive"
-    t_s: float = 1.4
+    t_s: float = 1.2
     t_var: float = 0.0
     min_area: float = 0.01
     border_cut: float = 0.2
@@ -131,6 +150,9 @@ class PerceptionConfig:
             "min_area": 0.0 <= self.min_area < 1.0,
             "contrast": self.contrast in ("mean", "border"),
             "center_prior": self.center_prior >= 0,
+            "barrier": self.barrier >= 0,
+            "barrier_grid": self.barrier_grid >= 3,
+            "enhance": self.enhance >= 0,
             "border_cut": 0.0 < self.border_cut <= 1.0,
         }
         bad = [k for k, ok in checks.items() if not ok]
@@ -148,6 +170,8 @@ THESIS = PerceptionConfig(
     smooth=True,
     contrast="mean",
     center_prior=0.0,
+    barrier=0.0,
+    enhance=0.0,
     delta=20.0,
     a=0.1,
     b=0.4,
@@ -163,10 +187,23 @@ THESIS = PerceptionConfig(
 DEFAULT = PerceptionConfig()
 #: ``default`` for a camera whose objects may be anywhere in the frame (a robot looking
 #: around): no centre prior, windows clipped at the border as in the thesis, and the
-#: threshold retuned; on composited COIL-100 scenes it extracts the presented object in
-#: 51 % of the images against 6 % for ``default`` (see the README).
-ROBOT = replace(DEFAULT, center_prior=0.0, surround="clip", t_s=1.1)
-CONFIGS: dict[str, PerceptionConfig] = {"thesis": THESIS, "default": DEFAULT, "robot": ROBOT}
+#: threshold retuned; on composited COIL-100 scenes (``curiosa bench objects``) it
+#: extracts the presented object in 39 % of the learning images against 6 % for the
+#: session-1 ``default``.
+#: The boundary-connectivity factor, the contrast enhancement and delta = 12 were tuned
+#: together for ``default`` on photographs (issue 3); ``robot`` keeps the map and the
+#: segmentation it was measured with.
+ROBOT = replace(
+    DEFAULT, center_prior=0.0, surround="clip", t_s=1.1, barrier=0.0, enhance=0.0, delta=15.0
+)
+#: ``robot`` with the boundary-connectivity factor and the contrast enhancement of
+#: ``default`` and t_S = 1.2 (issue 4): on composited COIL-100 learning scenes of seeds 11
+#: and 13 (not the bench's seed 0) it extracts the presented object (IoU >= 0.5) in
+#: 65 % / 51 % of the images against 58 % / 44 % for ``robot``.
+ROBOT_MBD = replace(ROBOT, barrier=1.5, enhance=20.0, t_s=1.2)
+CONFIGS: dict[str, PerceptionConfig] = {
+    "thesis": THESIS, "default": DEFAULT, "robot": ROBOT, "robot-mbd": ROBOT_MBD,
+}
 _FIELDS = {f.name for f in fields(PerceptionConfig)}
 
 

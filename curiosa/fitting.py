@@ -33,7 +33,10 @@ DEFAULT_SPACE: dict[str, list[Any]] = {
     "surround": ["clip", "reflect"],
     "contrast": ["mean", "border"],
     "center_prior": [0.0, 0.2, 0.25, 0.3, 0.4],
-    "t_s": [1.1, 1.25, 1.4, 1.55, 1.7, 2.0],
+    "barrier": [0.0, 1.0, 1.5, 2.0],
+    "barrier_grid": [40, 50, 64],
+    "enhance": [0.0, 10.0, 20.0, 40.0],
+    "t_s": [1.1, 1.2, 1.25, 1.4, 1.55, 1.7, 2.0],
     "border_cut": [0.2, 0.3, 0.5, 1.0],
 }
 
@@ -55,7 +58,8 @@ THESIS_SPACE: dict[str, list[Any]] = {
 #: selection).
 SEGMENTATION_FIELDS = ("delta", "a", "b", "c", "compare", "min_size", "merge")
 SALIENCY_FIELDS = (
-    "bins", "eq5", "scaling", "stride", "surround", "smooth", "contrast", "center_prior"
+    "bins", "eq5", "scaling", "stride", "surround", "smooth", "contrast", "center_prior",
+    "barrier", "barrier_grid", "enhance",
 )
 
 

@@ -3,6 +3,10 @@ centre–surround histogram contrast computed with integral histograms, and thei
 
 The public function is :func:`saliency_map`; :func:`global_saliency` and
 :func:`center_surround` return the two parts (Eq. 3 and Eq. 5) on their own scales.
+The ``default`` configuration adds two steps after Eq. 6 (issue 3), both off in
+``thesis``: the map is multiplied by :func:`boundary_connectivity` (the minimum barrier
+distance from the image border in siRGB, raised to ``barrier``) and contrast-enhanced by
+a sigmoid around its Otsu threshold (``enhance``), which flattens the background.
 """
 
 from __future__ import annotations
@@ -242,16 +246,144 @@ def center_prior(shape: tuple[int, int], sigma: float) -> np.ndarray:
 
 
 @numba.njit(cache=True, nogil=True, fastmath=True)
-def _fuse_kernel(m, d, m_scale, d_scale, m_cap, gy, gx, out):
-    """Eq. 6 on the scaled maps, times the separable prior gy x gx, in one pass."""
+def _fuse_kernel(m, d, m_scale, d_scale, m_cap, gy, gx, bc, out):
+    """Eq. 6 on the scaled maps, times the separable prior gy x gx and, when ``bc`` has
+    the map's shape, the boundary-connectivity factor ``bc``, in one pass.
+
+    Parameters
+    ----------
+    m, d : (H, W) float32 ndarray
+        Global contrast M and centre–surround contrast D on their own scales.
+    m_scale, d_scale, m_cap : float32
+        Factors bringing M and D to [0, 1], and the cap applied to scaled M.
+    gy, gx : (H,) and (W,) float32 ndarray
+        Separable centre prior (ones when off).
+    bc : (H, W) or (1, 1) float32 ndarray
+        Boundary-connectivity factor in [0, 1]; a (1, 1) array means off.
+    out : (H, W) float32 ndarray
+        Receives the fused map.
+
+    Returns
+    -------
+    float
+        The maximum of the map before the boundary-connectivity factor.
+    """
     h, w = m.shape
+    use_bc = bc.shape[0] == h and bc.shape[1] == w
+    top = np.float32(0.0)
     for y in range(h):
         py = gy[y]
         for x in range(w):
             mn = min(m[y, x] * m_scale, m_cap)
             dn = d[y, x] * d_scale
             v = dn if mn < dn else math.sqrt(mn * dn)
-            out[y, x] = v * py * gx[x]
+            v = v * py * gx[x]
+            top = max(top, v)
+            if use_bc:
+                v = v * bc[y, x]
+            out[y, x] = v
+    return top
+
+
+@numba.njit(cache=True, nogil=True)
+def _barrier_kernel(planes: np.ndarray, passes: int) -> np.ndarray:
+    """Minimum barrier distance from the image border, summed over channels (FastMBD,
+    Zhang et al. 2015, Alg. 1).
+
+    The barrier of a path is the range (max - min) of a channel along it; a pixel's
+    distance is the smallest barrier over the 4-connected paths that reach the border.
+    FastMBD approximates it by alternating forward and backward raster scans, each
+    relaxing a pixel through its two already-scanned neighbours.
+
+    Parameters
+    ----------
+    planes : (C, H, W) float32 ndarray
+        The channels (siRGB theta, phi, l); H, W >= 3.
+    passes : int
+        Raster scans per channel (forward, backward, forward, ...).
+
+    Returns
+    -------
+    (H, W) float32 ndarray
+        Sum over channels of the barrier distance (0 on the border).
+    """
+    nch, h, w = planes.shape
+    total = np.zeros((h, w), np.float32)
+    dist = np.empty((h, w), np.float32)
+    hi = np.empty((h, w), np.float32)
+    lo = np.empty((h, w), np.float32)
+    for c in range(nch):
+        chan = planes[c]
+        for y in range(h):
+            for x in range(w):
+                hi[y, x] = chan[y, x]
+                lo[y, x] = chan[y, x]
+                border = y == 0 or x == 0 or y == h - 1 or x == w - 1
+                dist[y, x] = 0.0 if border else np.inf
+        for it in range(passes):
+            step = 1 if it % 2 == 0 else -1
+            y0, y1 = (1, h - 1) if step == 1 else (h - 2, 0)
+            x0, x1 = (1, w - 1) if step == 1 else (w - 2, 0)
+            for y in range(y0, y1, step):
+                for x in range(x0, x1, step):
+                    v = chan[y, x]
+                    for k in range(2):
+                        ny = y - step if k == 0 else y
+                        nx = x if k == 0 else x - step
+                        u = max(hi[ny, nx], v)
+                        lw = min(lo[ny, nx], v)
+                        if u - lw < dist[y, x]:
+                            dist[y, x] = u - lw
+                            hi[y, x] = u
+                            lo[y, x] = lw
+        for y in range(h):
+            for x in range(w):
+                total[y, x] += dist[y, x]
+    return total
+
+
+#: Raster scans of FastMBD (Zhang et al. 2015 use 3).
+_BARRIER_PASSES = 3
+#: Below this summed barrier (siRGB units) nothing is separated from the border: the
+#: factor is not stretched (a flat image stays flat).
+_BARRIER_FLOOR = 3.0
+
+
+def boundary_connectivity(theta, phi, lum, grid: int = 50, power: float = 1.0) -> np.ndarray:
+    """How hard it is to reach the image border from each pixel: the minimum barrier
+    distance (FastMBD) in siRGB on a coarse grid, scaled to [0, 1].
+
+    Background touches the border through paths of nearly constant colour, so its
+    barrier is low; an object is fenced off from the border by its own outline. The
+    image is area-averaged to ``grid`` pixels along its long side; the distance is
+    computed in each of theta, phi and l (0–255 each), summed, divided by its maximum
+    (never by less than ``_BARRIER_FLOOR``, so a flat image stays flat), raised to
+    ``power`` and interpolated back to the image.
+
+    Parameters
+    ----------
+    theta, phi, lum : (H, W) float32 ndarray
+        siRGB channels.
+    grid : int
+        Long side of the grid the distance is computed on.
+    power : float
+        Exponent applied on the grid.
+
+    Returns
+    -------
+    (H, W) float32 ndarray in [0, 1]
+    """
+    h, w = lum.shape
+    scale = min(1.0, grid / float(max(h, w)))
+    gw, gh = int(round(w * scale)), int(round(h * scale))
+    if min(gw, gh) < 3:
+        return np.zeros((h, w), np.float32)
+    small = cv2.resize(cv2.merge((theta, phi, lum)), (gw, gh), interpolation=cv2.INTER_AREA)
+    dist = _barrier_kernel(np.ascontiguousarray(small.transpose(2, 0, 1)), _BARRIER_PASSES)
+    dist *= np.float32(1.0 / max(float(dist.max()), _BARRIER_FLOOR))
+    if power != 1.0:
+        dist = np.power(dist, np.float32(power))
+    return cv2.resize(dist, (w, h), interpolation=cv2.INTER_LINEAR)
 
 
 def _prior_vectors(shape: tuple[int, int], sigma: float) -> tuple[np.ndarray, np.ndarray]:
@@ -263,7 +395,7 @@ def _prior_vectors(shape: tuple[int, int], sigma: float) -> tuple[np.ndarray, np
     return gy.astype(np.float32), gx.astype(np.float32)
 
 
-def _fuse(m: np.ndarray, d: np.ndarray, cfg: PerceptionConfig) -> np.ndarray:
+def _fuse(m: np.ndarray, d: np.ndarray, cfg: PerceptionConfig, bc=None) -> np.ndarray:
     if cfg.scaling == "fixed":
         m_scale, d_scale, m_cap = 1.0 / 255.0, 0.5, 1.0
     else:
@@ -276,13 +408,77 @@ def _fuse(m: np.ndarray, d: np.ndarray, cfg: PerceptionConfig) -> np.ndarray:
     # Eq. 6: texture-only saliency (low M, high D) passes D through; elsewhere the
     # geometric mean asks both cues to agree.
     gy, gx = _prior_vectors(m.shape, cfg.center_prior)
+    if bc is None:
+        bc = np.ones((1, 1), np.float32)
     final = np.empty(m.shape, np.float32)
-    _fuse_kernel(m, d, np.float32(m_scale), np.float32(d_scale), np.float32(m_cap), gy, gx, final)
+    before_bc = _fuse_kernel(
+        m, d, np.float32(m_scale), np.float32(d_scale), np.float32(m_cap), gy, gx, bc, final
+    )
+    if cfg.barrier > 0 or cfg.enhance > 0:
+        # The product of three factors in [0, 1] is small: bring its maximum to 1, unless
+        # nothing stands out in Eq. 6 times the prior (so that a flat image stays flat).
+        top = float(final.max())
+        if float(before_bc) >= _STRETCH_FLOOR and top > 0.0:
+            final *= np.float32(1.0 / top)
     if cfg.smooth:
         k = max(3, int(round(3 * max(m.shape) / 320.0)) | 1)
         final = cv2.GaussianBlur(final, (k, k), 0)
+    if cfg.enhance > 0 and float(final.max()) >= _STRETCH_FLOOR:
+        final = _enhance(final, cfg.enhance)
     np.clip(final, 0.0, 1.0, out=final)
     return final
+
+
+#: A fused map whose maximum stays below this holds only noise and is left unstretched.
+_STRETCH_FLOOR = 0.05
+
+
+@numba.njit(cache=True, nogil=True, fastmath=True)
+def _enhance_kernel(sal, scale, tau, slope, out):
+    """``out = sigmoid(slope (sal * scale - tau))`` per pixel; returns (min, max)."""
+    h, w = sal.shape
+    lo = np.float32(np.inf)
+    hi = np.float32(-np.inf)
+    for y in range(h):
+        for x in range(w):
+            v = np.float32(1.0) / (
+                np.float32(1.0) + math.exp(-slope * (sal[y, x] * scale - tau))
+            )
+            out[y, x] = v
+            lo = min(lo, v)
+            hi = max(hi, v)
+    return lo, hi
+
+
+def _enhance(sal: np.ndarray, slope: float) -> np.ndarray:
+    """Contrast enhancement: ``sigmoid(slope (s - tau))`` with tau Otsu's threshold of
+    the map (on its 8-bit version scaled by its maximum), then min–max stretched to
+    [0, 1] (after MB+, Zhang et al. 2015). Pixels well below the threshold go to 0, so
+    the background is flat.
+
+    Parameters
+    ----------
+    sal : (H, W) float32 ndarray, non-negative
+    slope : float
+        Steepness of the sigmoid on the [0, 1]-scaled map.
+
+    Returns
+    -------
+    (H, W) float32 ndarray in [0, 1]; ``sal`` itself when it is constant.
+    """
+    top = float(sal.max())
+    if top <= 0.0:
+        return sal
+    scale = np.float32(1.0 / top)
+    s8 = cv2.convertScaleAbs(sal, alpha=255.0 / top)
+    tau, _ = cv2.threshold(s8, 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
+    out = np.empty(sal.shape, np.float32)
+    lo, hi = _enhance_kernel(sal, scale, np.float32(tau / 255.0), np.float32(slope), out)
+    if hi - lo < 1e-6:
+        return sal
+    out -= np.float32(lo)
+    out *= np.float32(1.0 / (hi - lo))
+    return out
 
 
 def saliency_from_channels(theta, phi, lum, sat, p: float, cfg: PerceptionConfig):
@@ -292,7 +488,10 @@ def saliency_from_channels(theta, phi, lum, sat, p: float, cfg: PerceptionConfig
     """
     m = _global_from_channels(theta, phi, lum, sat, cfg.contrast)
     d = _center_surround_from_channels(theta, phi, lum, sat, p, cfg)
-    return _fuse(m, d, cfg), m, d
+    bc = None
+    if cfg.barrier > 0:
+        bc = boundary_connectivity(theta, phi, lum, cfg.barrier_grid, cfg.barrier)
+    return _fuse(m, d, cfg, bc), m, d
 
 
 def global_saliency(image: np.ndarray, contrast: str = "mean") -> np.ndarray:
@@ -349,7 +548,8 @@ def center_surround(
 def saliency_map(
     image: np.ndarray, p: float = 0.4, *, config: str | PerceptionConfig = "default", **params
 ) -> np.ndarray:
-    """Saliency map of thesis §3.3.2: Eq. 3 and Eq. 5 fused by Eq. 6, then smoothed.
+    """Saliency map of thesis §3.3.2: Eq. 3 and Eq. 5 fused by Eq. 6, then smoothed
+    (``default``: times a centre prior and the boundary connectivity, then enhanced).
 
     Parameters
     ----------
@@ -362,7 +562,8 @@ def saliency_map(
         Parameter set (see :mod:`curiosa.config`).
     **params
         Overrides of single parameters: ``bins``, ``eq5``, ``scaling``, ``stride``,
-        ``smooth``, ``contrast``, ``center_prior``.
+        ``smooth``, ``contrast``, ``center_prior``, ``barrier``, ``barrier_grid``,
+        ``enhance``.
 
     Returns
     -------

@@ -25,7 +25,7 @@ def test_coordinate_search_improves_or_keeps_and_records(tmp_path, fixtures_dir)
     # the chosen value is the argmax of its sweep
     assert first["chosen"] == first["values"][first["f"].index(max(first["f"]))]
     js, md = write_search(rec, tmp_path, "default")
-    assert json.loads(js.read_text())["best"]["delta"] in (5.0, 15.0, 60.0)
+    assert json.loads(js.read_text())["best"]["delta"] in (5.0, 15.0, 60.0, rec["start"]["delta"])
     assert "| 1 | delta |" in md.read_text()
 
 
