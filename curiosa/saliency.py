@@ -286,59 +286,62 @@ def _fuse_kernel(m, d, m_scale, d_scale, m_cap, gy, gx, bc, out):
 
 
 @numba.njit(cache=True, nogil=True)
-def _barrier_kernel(planes: np.ndarray, passes: int) -> np.ndarray:
-    """Minimum barrier distance from the image border, summed over channels (FastMBD,
-    Zhang et al. 2015, Alg. 1).
+def fast_mbd(chan: np.ndarray, passes: int) -> np.ndarray:  # pragma: no cover - compiled
+    """Minimum barrier distance of one channel from the image border (FastMBD, Zhang et
+    al. 2015, Alg. 1); shared with the MB+ peer.
 
-    The barrier of a path is the range (max - min) of a channel along it; a pixel's
+    The barrier of a path is the range (max - min) of the channel along it; a pixel's
     distance is the smallest barrier over the 4-connected paths that reach the border.
     FastMBD approximates it by alternating forward and backward raster scans, each
     relaxing a pixel through its two already-scanned neighbours.
 
     Parameters
     ----------
-    planes : (C, H, W) float32 ndarray
-        The channels (siRGB theta, phi, l); H, W >= 3.
+    chan : (H, W) float32 ndarray, H, W >= 3
     passes : int
-        Raster scans per channel (forward, backward, forward, ...).
+        Raster scans (forward, backward, forward, ...).
 
     Returns
     -------
     (H, W) float32 ndarray
-        Sum over channels of the barrier distance (0 on the border).
+        The barrier distance (0 on the border).
     """
+    h, w = chan.shape
+    dist = np.full((h, w), np.inf, np.float32)
+    hi = chan.copy()
+    lo = chan.copy()
+    for x in range(w):
+        dist[0, x] = 0.0
+        dist[h - 1, x] = 0.0
+    for y in range(h):
+        dist[y, 0] = 0.0
+        dist[y, w - 1] = 0.0
+    for it in range(passes):
+        step = 1 if it % 2 == 0 else -1
+        y0, y1 = (1, h - 1) if step == 1 else (h - 2, 0)
+        x0, x1 = (1, w - 1) if step == 1 else (w - 2, 0)
+        for y in range(y0, y1, step):
+            for x in range(x0, x1, step):
+                v = chan[y, x]
+                for k in range(2):
+                    ny = y - step if k == 0 else y
+                    nx = x if k == 0 else x - step
+                    u = max(hi[ny, nx], v)
+                    lw = min(lo[ny, nx], v)
+                    if u - lw < dist[y, x]:
+                        dist[y, x] = u - lw
+                        hi[y, x] = u
+                        lo[y, x] = lw
+    return dist
+
+
+@numba.njit(cache=True, nogil=True)
+def _barrier_kernel(planes: np.ndarray, passes: int) -> np.ndarray:  # pragma: no cover
+    """:func:`fast_mbd` of each of the (C, H, W) ``planes``, summed: (H, W) float32."""
     nch, h, w = planes.shape
     total = np.zeros((h, w), np.float32)
-    dist = np.empty((h, w), np.float32)
-    hi = np.empty((h, w), np.float32)
-    lo = np.empty((h, w), np.float32)
     for c in range(nch):
-        chan = planes[c]
-        for y in range(h):
-            for x in range(w):
-                hi[y, x] = chan[y, x]
-                lo[y, x] = chan[y, x]
-                border = y == 0 or x == 0 or y == h - 1 or x == w - 1
-                dist[y, x] = 0.0 if border else np.inf
-        for it in range(passes):
-            step = 1 if it % 2 == 0 else -1
-            y0, y1 = (1, h - 1) if step == 1 else (h - 2, 0)
-            x0, x1 = (1, w - 1) if step == 1 else (w - 2, 0)
-            for y in range(y0, y1, step):
-                for x in range(x0, x1, step):
-                    v = chan[y, x]
-                    for k in range(2):
-                        ny = y - step if k == 0 else y
-                        nx = x if k == 0 else x - step
-                        u = max(hi[ny, nx], v)
-                        lw = min(lo[ny, nx], v)
-                        if u - lw < dist[y, x]:
-                            dist[y, x] = u - lw
-                            hi[y, x] = u
-                            lo[y, x] = lw
-        for y in range(h):
-            for x in range(w):
-                total[y, x] += dist[y, x]
+        total += fast_mbd(planes[c], passes)
     return total
 
 

@@ -16,6 +16,7 @@ import numba
 import numpy as np
 from skimage.segmentation import felzenszwalb as _sk_felzenszwalb
 
+from ..saliency import fast_mbd  # one FastMBD kernel for curiosa and MB+
 from ._common import as_rgb_image, normalize, rgb_to_lab
 
 # --------------------------------------------------------------------------------------
@@ -169,51 +170,8 @@ def region_contrast(image: np.ndarray, sigma_s2: float = 0.4) -> np.ndarray:
 
 
 # --------------------------------------------------------------------------------------
-# Zhang et al. 2015: minimum barrier distance (FastMBD) and MB+
+# Zhang et al. 2015: minimum barrier distance (FastMBD, curiosa.saliency.fast_mbd) and MB+
 # --------------------------------------------------------------------------------------
-
-
-@numba.njit(cache=True, nogil=True)
-def _fast_mbd(chan, n_passes):  # pragma: no cover - compiled
-    """FastMBD raster scans (Zhang 2015, Alg. 1) of one channel, seeds on the border."""
-    h, w = chan.shape
-    dist = np.full((h, w), np.inf, np.float32)
-    hi = chan.copy()
-    lo = chan.copy()
-    for x in range(w):
-        dist[0, x] = 0.0
-        dist[h - 1, x] = 0.0
-    for y in range(h):
-        dist[y, 0] = 0.0
-        dist[y, w - 1] = 0.0
-    for it in range(n_passes):
-        if it % 2 == 0:
-            for y in range(1, h - 1):
-                for x in range(1, w - 1):
-                    v = chan[y, x]
-                    for k in range(2):
-                        ny = y - 1 if k == 0 else y
-                        nx = x if k == 0 else x - 1
-                        u = max(hi[ny, nx], v)
-                        lw = min(lo[ny, nx], v)
-                        if u - lw < dist[y, x]:
-                            dist[y, x] = u - lw
-                            hi[y, x] = u
-                            lo[y, x] = lw
-        else:
-            for y in range(h - 2, 0, -1):
-                for x in range(w - 2, 0, -1):
-                    v = chan[y, x]
-                    for k in range(2):
-                        ny = y + 1 if k == 0 else y
-                        nx = x if k == 0 else x + 1
-                        u = max(hi[ny, nx], v)
-                        lw = min(lo[ny, nx], v)
-                        if u - lw < dist[y, x]:
-                            dist[y, x] = u - lw
-                            hi[y, x] = u
-                            lo[y, x] = lw
-    return dist
 
 
 def _backgroundness(lab: np.ndarray, border: int) -> np.ndarray:
@@ -338,7 +296,7 @@ def minimum_barrier(image: np.ndarray, size: int = 300, passes: int = 3) -> np.n
     lab = rgb_to_lab(small)
     mbd = np.zeros((h, w), np.float32)
     for c in range(3):
-        mbd += _fast_mbd(np.ascontiguousarray(lab[..., c]), passes)
+        mbd += fast_mbd(np.ascontiguousarray(lab[..., c]), passes)
     border = max(1, int(round(0.05 * min(h, w))))
     sal = normalize(mbd) + normalize(_backgroundness(lab, border).astype(np.float32))
     sal = normalize(sal)
