@@ -443,27 +443,28 @@ def _pose_cluster(
     known = np.isfinite(rot) & np.isfinite(lsc)
     rot = np.where(known, rot, 0.0)
     lsc = np.clip(np.where(known, lsc, 0.0), -7.9, 7.9)
+    # per template: the most voted cell over the four grids (first grid wins ties)
     best_count = np.zeros(n_templates, np.int64)
-    best_key = np.full(n_templates, -1, np.int64)
+    best_grid = np.full(n_templates, -1, np.int64)
+    best_cell = np.full(n_templates, -1, np.int64)
     keys = []
     for dr in (0.0, 0.5):
         rb = np.floor(rot / _ROT_BIN + dr).astype(np.int64) % _N_ROT
         for ds in (0.0, 0.5):
             sb = np.floor(lsc + 8.0 + ds).astype(np.int64)  # 0..16
             k = (tid * _N_ROT + rb) * 17 + sb
+            cells, cnt = np.unique(k, return_counts=True)
+            t_of = cells // (_N_ROT * 17)
+            order = np.lexsort((-cnt, t_of))  # by template, most votes first
+            head = order[np.r_[True, t_of[order][1:] != t_of[order][:-1]]]
+            better = head[cnt[head] > best_count[t_of[head]]]
+            best_count[t_of[better]] = cnt[better]
+            best_grid[t_of[better]] = len(keys)
+            best_cell[t_of[better]] = cells[better]
             keys.append(k)
-            uk, inv, cnt = np.unique(k, return_inverse=True, return_counts=True)
-            t_of = uk // (_N_ROT * 17)
-            # per template, the cell with most votes on this grid
-            order = np.lexsort((-cnt, t_of))
-            t_sorted = t_of[order]
-            head = order[np.r_[True, t_sorted[1:] != t_sorted[:-1]]]
-            better = cnt[head] > best_count[t_of[head]]
-            best_count[t_of[head[better]]] = cnt[head[better]]
-            best_key[t_of[head[better]]] = uk[head[better]] + len(keys) * (1 << 40)
     keep = np.zeros(n, bool)
-    for g, k in enumerate(keys, start=1):
-        keep |= (k + g * (1 << 40)) == best_key[tid]
+    for g, k in enumerate(keys):
+        keep |= (best_grid[tid] == g) & (k == best_cell[tid])
     return keep | ~known
 
 

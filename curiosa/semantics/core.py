@@ -110,9 +110,8 @@ def check_features(
             w = np.array(weights, dtype=float)
         except (TypeError, ValueError) as exc:
             raise ObservationError(f"weights must be numeric: {exc}") from None
-        if w.ndim == 2 and w.shape[0] == len(x) and w.shape[1] >= 1:
-            pass
-        else:
+        per_view = w.ndim == 2 and w.shape[0] == len(x) and w.shape[1] >= 1
+        if not per_view:
             w = w.reshape(-1)
             if w.shape != (len(x),):
                 raise ObservationError(f"{len(x)} feature(s) but {w.size} weight(s)")
