@@ -42,6 +42,28 @@ def _register_all() -> None:
 _register_all()
 
 
+def _usage_error_types() -> tuple[type[Exception], ...]:
+    # typer >= 0.26 carries its own copy of click (``typer._click``), whose
+    # ClickException is not click's: catch both, whichever typer is installed.
+    types: list[type[Exception]] = []
+    try:
+        import click
+    except ImportError:
+        pass
+    else:
+        types.append(click.ClickException)
+    try:
+        from typer._click.exceptions import ClickException as TyperClickException
+    except ImportError:
+        pass
+    else:
+        types.append(TyperClickException)
+    return tuple(types)
+
+
+_USAGE_ERRORS = _usage_error_types()
+
+
 def main() -> None:
     """Entry point: run the app, turning curiosa's own errors into one clear line."""
     try:
@@ -58,13 +80,9 @@ def main() -> None:
     except typer.Abort:
         typer.secho("aborted", err=True)
         sys.exit(130)
-    except Exception as exc:  # click usage errors
-        import click
-
-        if isinstance(exc, click.ClickException):
-            exc.show()
-            sys.exit(exc.exit_code)
-        raise
+    except _USAGE_ERRORS as exc:  # unknown command, bad option value, ...
+        exc.show()
+        sys.exit(exc.exit_code)
 
 
 if __name__ == "__main__":

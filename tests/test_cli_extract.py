@@ -64,3 +64,13 @@ def test_extract_bad_inputs(tmp_path):
         "extract", str(tmp_path / "good.png"), "--p", "3", "--out", str(tmp_path / "o"), check=False
     )
     assert proc.returncode == 2 and "p must be" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_usage_errors_are_one_clear_line():
+    # An unknown command and a bad option value are the user's mistakes: typer's usage
+    # message, exit code 2, never a traceback.
+    proc = run("no-such-command", check=False)
+    assert proc.returncode == 2 and "No such command" in proc.stderr
+    assert "Traceback" not in proc.stderr
+    proc = run("extract", "x.png", "--p", "not-a-number", check=False)
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr

@@ -90,6 +90,13 @@ def learn_words_command(
     """
     from ..semantics.bench import run
 
+    if memory is not None:
+        from ..memory import Memory
+
+        # Check the memory before minutes of learning: a foreign or corrupt file is
+        # refused now (and left untouched), not after the work is done.
+        with Memory(memory):
+            pass
     res, final = run(out, runs=runs, quick=quick, coil_dir=coil, log=typer.echo)
     for where in _save(final, out, memory):
         typer.echo(f"saved: {where}")
