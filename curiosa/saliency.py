@@ -171,6 +171,27 @@ def _center_surround_kernel(theta, phi, lum, sat, bins, s, rc, rq, printed_eq5):
     return _center_surround_blocks(hist, ssat, cnt, rc, rq, printed_eq5, 0, nby, 0, nbx)
 
 
+@numba.njit(cache=True, nogil=True)
+def _gather_blocks(hist, ssat, cnt, iy, ix):
+    """``hist[iy][:, ix]`` (and the same for ``ssat``, ``cnt``) as contiguous arrays: numpy's
+    fancy indexing of the 4-D histogram cost as much as the whole centre–surround pass."""
+    ny, nx = iy.size, ix.size
+    bins = hist.shape[3]
+    h2 = np.empty((ny, nx, 3, bins), hist.dtype)
+    s2 = np.empty((ny, nx), ssat.dtype)
+    c2 = np.empty((ny, nx), cnt.dtype)
+    for y in range(ny):
+        sy = iy[y]
+        for x in range(nx):
+            sx = ix[x]
+            s2[y, x] = ssat[sy, sx]
+            c2[y, x] = cnt[sy, sx]
+            for ch in range(3):
+                for i in range(bins):
+                    h2[y, x, ch, i] = hist[sy, sx, ch, i]
+    return h2, s2, c2
+
+
 def _reflect_index(n: int, pad: int) -> np.ndarray:
     """Indices 0..n-1 extended by ``pad`` on both sides, mirrored without repeating the
     edge (like BORDER_REFLECT_101)."""
@@ -202,10 +223,11 @@ def _center_surround_from_channels(theta, phi, lum, sat, p: float, cfg: Percepti
         nby, nbx = cnt.shape
         py, px = min(rq + 1, nby - 1), min(rq + 1, nbx - 1)
         iy, ix = _reflect_index(nby, py), _reflect_index(nbx, px)
+        hist, ssat, cnt = _gather_blocks(hist, ssat, cnt, iy, ix)
         grid = _center_surround_blocks(
-            np.ascontiguousarray(hist[iy][:, ix]),
-            np.ascontiguousarray(ssat[iy][:, ix]),
-            np.ascontiguousarray(cnt[iy][:, ix]),
+            hist,
+            ssat,
+            cnt,
             rc,
             rq,
             printed,
@@ -381,8 +403,12 @@ def boundary_connectivity(theta, phi, lum, grid: int = 50, power: float = 1.0) -
     gw, gh = int(round(w * scale)), int(round(h * scale))
     if min(gw, gh) < 3:
         return np.zeros((h, w), np.float32)
-    small = cv2.resize(cv2.merge((theta, phi, lum)), (gw, gh), interpolation=cv2.INTER_AREA)
-    dist = _barrier_kernel(np.ascontiguousarray(small.transpose(2, 0, 1)), _BARRIER_PASSES)
+    # Each plane resized on its own: merging the full-size planes first cost more than
+    # the barrier itself.
+    small = np.stack(
+        [cv2.resize(c, (gw, gh), interpolation=cv2.INTER_AREA) for c in (theta, phi, lum)]
+    )
+    dist = _barrier_kernel(small, _BARRIER_PASSES)
     dist *= np.float32(1.0 / max(float(dist.max()), _BARRIER_FLOOR))
     if power != 1.0:
         dist = np.power(dist, np.float32(power))
