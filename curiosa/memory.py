@@ -216,6 +216,12 @@ class Memory:
         if synchronous not in ("NORMAL", "FULL"):
             raise ValueError(f"synchronous must be 'NORMAL' or 'FULL', got {synchronous!r}")
         new = _check_file(self.path)
+        if new:
+            # A new memory may be asked for in a folder that does not exist yet.
+            try:
+                self.path.parent.mkdir(parents=True, exist_ok=True)
+            except OSError as exc:
+                raise MemoryFileError(f"{self.path}: cannot create its folder ({exc})") from None
         try:
             self._con = sqlite3.connect(str(self.path), isolation_level=None,
                                         check_same_thread=False)

@@ -194,3 +194,14 @@ def test_newer_schema_and_other_thresholds_refused(tmp_path):
     with pytest.raises(MemoryFileError, match="newer"):
         Memory(path)
     assert _digest(path) == before
+
+
+def test_new_memory_in_a_new_folder(tmp_path):
+    path = tmp_path / "not" / "yet" / "robot.mem"
+    with Memory(path) as mem:
+        assert mem.created
+    assert path.is_file()
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    with pytest.raises(MemoryFileError, match="cannot create its folder"):
+        Memory(blocker / "robot.mem")
