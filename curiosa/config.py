@@ -91,6 +91,12 @@ class PerceptionConfig:
     min_size : float
         Regions smaller than this fraction of the image are merged into their nearest
         adjacent region after the raster pass (0 = off).
+    grey_chroma : float
+        Segmentation: when both colours compared lie closer than this to the grey axis
+        (chromatic distance in siRGB angle units, 0–255 for 90°), the chromatic
+        activation alpha of Eq. 7 is scaled down in proportion, so intensity decides
+        between near-grey colours, whose chromaticity is noise (0 = off: the thesis's
+        alpha, a function of intensity only).
     threshold : {"absolute", "adaptive"}
         ``"absolute"``: keep a segment if its mean saliency > ``t_s`` (fraction of the
         maximal saliency, Eq. 11); ``"adaptive"``: if it is > ``t_s`` times the mean of
@@ -124,8 +130,9 @@ class PerceptionConfig:
     compare: str = "region"
     merge: float = 1.0
     min_size: float = 0.0005
+    grey_chroma: float = 8.0
     threshold: str = "adaptive"
-    t_s: float = 1.2
+    t_s: float = 1.25
     t_var: float = 0.0
     min_area: float = 0.01
     border_cut: float = 0.2
@@ -144,6 +151,7 @@ class PerceptionConfig:
             "compare": self.compare in ("pixel", "region"),
             "merge": 0.0 <= self.merge <= 1.0,
             "min_size": 0.0 <= self.min_size < 1.0,
+            "grey_chroma": self.grey_chroma >= 0,
             "threshold": self.threshold in ("absolute", "adaptive"),
             "t_s": self.t_s >= 0,
             "t_var": self.t_var >= 0,
@@ -178,6 +186,7 @@ THESIS = PerceptionConfig(
     c=0.8,
     compare="pixel",
     min_size=0.0,
+    grey_chroma=0.0,
     threshold="absolute",
     t_s=0.5,
     t_var=20.0,
@@ -194,7 +203,8 @@ DEFAULT = PerceptionConfig()
 #: together for ``default`` on photographs (issue 3); ``robot`` keeps the map and the
 #: segmentation it was measured with.
 ROBOT = replace(
-    DEFAULT, center_prior=0.0, surround="clip", t_s=1.1, barrier=0.0, enhance=0.0, delta=15.0
+    DEFAULT, center_prior=0.0, surround="clip", t_s=1.1, barrier=0.0, enhance=0.0, delta=15.0,
+    grey_chroma=0.0,
 )
 #: ``robot`` with the boundary-connectivity factor and the contrast enhancement of
 #: ``default`` and t_S = 1.2 (issue 4): on composited COIL-100 learning scenes of seeds 11

@@ -28,6 +28,7 @@ DEFAULT_SPACE: dict[str, list[Any]] = {
     "b": [0.25, 0.4, 0.55],
     "c": [0.6, 0.8, 0.9, 1.0],
     "min_size": [0.0, 0.0005, 0.001, 0.002],
+    "grey_chroma": [0.0, 2.0, 4.0, 6.0, 8.0],
     "bins": [8, 16, 32],
     "eq5": ["spec", "printed"],
     "surround": ["clip", "reflect"],
@@ -56,7 +57,9 @@ THESIS_SPACE: dict[str, list[Any]] = {
 
 #: The fields each cached intermediate depends on (every other field only changes the
 #: selection).
-SEGMENTATION_FIELDS = ("delta", "a", "b", "c", "compare", "min_size", "merge")
+SEGMENTATION_FIELDS = (
+    "delta", "a", "b", "c", "compare", "min_size", "merge", "grey_chroma",
+)
 SALIENCY_FIELDS = (
     "bins", "eq5", "scaling", "stride", "surround", "smooth", "contrast", "center_prior",
     "barrier", "barrier_grid", "enhance",

@@ -127,6 +127,48 @@ def mean_prf(scores: list[PRF]) -> PRF:
     return PRF(float(m[0]), float(m[1]), float(m[2]))
 
 
+def paired_difference(
+    a: np.ndarray, b: np.ndarray, n_boot: int = 2000, level: float = 0.95, seed: int = 0
+) -> tuple[float, float, float]:
+    """Mean of ``a - b`` over images with a paired bootstrap confidence interval.
+
+    Two methods scored on the same images differ by less than their spreads suggest:
+    resampling the images (not the methods separately) gives the interval a reader
+    needs to tell "ahead" from "level".
+
+    Parameters
+    ----------
+    a, b : (N,) float ndarray
+        Per-image scores of two methods on the same N images (NaN pairs are dropped).
+    n_boot : int
+        Bootstrap resamples.
+    level : float in (0, 1)
+        Confidence level of the percentile interval.
+    seed : int
+        Seed of the resampling (the result is deterministic).
+
+    Returns
+    -------
+    (mean, low, high) : tuple of float
+        NaN for all three when no pair is left.
+    """
+    a = np.asarray(a, np.float64)
+    b = np.asarray(b, np.float64)
+    if a.shape != b.shape or a.ndim != 1:
+        raise ParameterError(f"a and b must be 1-D of one length, got {a.shape} and {b.shape}")
+    if not 0.0 < level < 1.0:
+        raise ParameterError(f"level must be in (0, 1), got {level!r}")
+    d = a - b
+    d = d[np.isfinite(d)]
+    if d.size == 0:
+        return float("nan"), float("nan"), float("nan")
+    rng = np.random.default_rng(seed)
+    means = d[rng.integers(0, d.size, (n_boot, d.size))].mean(axis=1)
+    tail = (1.0 - level) / 2.0 * 100.0
+    lo, hi = np.percentile(means, [tail, 100.0 - tail])
+    return float(d.mean()), float(lo), float(hi)
+
+
 def normalize_map(sal: np.ndarray) -> np.ndarray:
     """A map as float64 in [0, 1], min–max stretched (a constant map is clipped, not
     stretched), as the community toolbox prepares saved maps."""

@@ -9,7 +9,9 @@ count and running mean intensity and chromaticity.
 The hybrid distance weighs chromaticity by the chromatic activation alpha (Eq. 7, with
 the spec's cosine correction) of the pair's mean intensity: in dark regions, where the
 chromaticity of a pixel is noise, intensity decides; in well-lit ones chromaticity, which
-shadows and highlights leave unchanged, decides.
+shadows and highlights leave unchanged, decides. With ``grey_chroma`` > 0 (``default``)
+alpha also shrinks when both colours lie near the grey axis, where chromaticity is
+noise at any intensity: a grey statue on a grey wall is told apart by intensity.
 """
 
 from __future__ import annotations
@@ -20,6 +22,8 @@ import numba
 import numpy as np
 
 from ._validate import as_rgb_image
+from .color import BLACK_PHI as _GREY_PHI
+from .color import BLACK_THETA as _GREY_THETA
 from .color import sirgb_and_saturation
 from .config import PerceptionConfig, resolve_config
 from .errors import ParameterError
@@ -57,9 +61,19 @@ def _alpha_table(a, b, c):
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _dist(l1, p1, t1, l2, p2, t2, lut):
+def _dist(l1, p1, t1, l2, p2, t2, lut, g0):
     # x = (l1 + l2) / 2 / 255 in [0, 1] -> table index.
     al = lut[int((l1 + l2) * (_ALPHA_STEPS / 510.0) + 0.5)]
+    if g0 > 0.0:
+        # Between two near-grey colours chromaticity is noise whatever the intensity:
+        # let intensity decide there, in proportion to the more chromatic colour's
+        # distance from grey (the thesis's alpha looks at intensity only). A grey and a
+        # saturated colour are still told apart by chromaticity.
+        c1 = (p1 - _GREY_PHI) ** 2 + (t1 - _GREY_THETA) ** 2
+        c2 = (p2 - _GREY_PHI) ** 2 + (t2 - _GREY_THETA) ** 2
+        cmax = max(c1, c2)
+        if cmax < g0 * g0:
+            al *= math.sqrt(cmax) / g0
     dp = p1 - p2
     dt = t1 - t2
     return (1.0 - al) * abs(l1 - l2) + al * math.sqrt(dp * dp + dt * dt)
@@ -100,7 +114,9 @@ def _add_pixel(cnt, ml, mp, mt, r, lv, pv, tv):
 
 
 @numba.njit(cache=True, nogil=True)
-def _segment_kernel(theta, phi, lum, delta, a, b, c, region_mode, min_px, merge_delta, labels):
+def _segment_kernel(
+    theta, phi, lum, delta, a, b, c, region_mode, min_px, merge_delta, labels, g0
+):
     h, w = lum.shape
     n = h * w
     lut = _alpha_table(a, b, c)
@@ -123,18 +139,18 @@ def _segment_kernel(theta, phi, lum, delta, a, b, c, region_mode, min_px, merge_
                 ru = _find(parent, labels[y - 1, x])
             if rl >= 0 and ru >= 0 and rl != ru:
                 # Algorithm 3's merge: the two neighbouring regions are alike.
-                if _dist(ml[rl], mp[rl], mt[rl], ml[ru], mp[ru], mt[ru], lut) < merge_delta:
+                if _dist(ml[rl], mp[rl], mt[rl], ml[ru], mp[ru], mt[ru], lut, g0) < merge_delta:
                     rl = _union(parent, cnt, ml, mp, mt, rl, ru)
                     ru = rl
             target = -1
             if rl >= 0 and ru >= 0 and rl != ru:
                 # Two distinct regions: join the nearer if it is close enough.
                 if region_mode:
-                    dl = _dist(lv, pv, tv, ml[rl], mp[rl], mt[rl], lut)
-                    du = _dist(lv, pv, tv, ml[ru], mp[ru], mt[ru], lut)
+                    dl = _dist(lv, pv, tv, ml[rl], mp[rl], mt[rl], lut, g0)
+                    du = _dist(lv, pv, tv, ml[ru], mp[ru], mt[ru], lut, g0)
                 else:
-                    dl = _dist(lv, pv, tv, lum[y, x - 1], phi[y, x - 1], theta[y, x - 1], lut)
-                    du = _dist(lv, pv, tv, lum[y - 1, x], phi[y - 1, x], theta[y - 1, x], lut)
+                    dl = _dist(lv, pv, tv, lum[y, x - 1], phi[y, x - 1], theta[y, x - 1], lut, g0)
+                    du = _dist(lv, pv, tv, lum[y - 1, x], phi[y - 1, x], theta[y - 1, x], lut, g0)
                 if dl <= du and dl < delta:
                     target = rl
                 elif du < dl and du < delta:
@@ -142,15 +158,19 @@ def _segment_kernel(theta, phi, lum, delta, a, b, c, region_mode, min_px, merge_
             elif rl >= 0 or ru >= 0:
                 r = rl if rl >= 0 else ru
                 if region_mode:
-                    d = _dist(lv, pv, tv, ml[r], mp[r], mt[r], lut)
+                    d = _dist(lv, pv, tv, ml[r], mp[r], mt[r], lut, g0)
                 else:
                     d = 1e30
                     if x > 0:
-                        d = _dist(lv, pv, tv, lum[y, x - 1], phi[y, x - 1], theta[y, x - 1], lut)
+                        d = _dist(
+                            lv, pv, tv, lum[y, x - 1], phi[y, x - 1], theta[y, x - 1], lut, g0
+                        )
                     if y > 0:
                         d = min(
                             d,
-                            _dist(lv, pv, tv, lum[y - 1, x], phi[y - 1, x], theta[y - 1, x], lut),
+                            _dist(
+                                lv, pv, tv, lum[y - 1, x], phi[y - 1, x], theta[y - 1, x], lut, g0
+                            ),
                         )
                 if d < delta:
                     target = r
@@ -162,7 +182,7 @@ def _segment_kernel(theta, phi, lum, delta, a, b, c, region_mode, min_px, merge_
             _add_pixel(cnt, ml, mp, mt, target, lv, pv, tv)
 
     if min_px > 1:
-        _absorb_small_regions(labels, parent, cnt, ml, mp, mt, nreg, min_px, lut)
+        _absorb_small_regions(labels, parent, cnt, ml, mp, mt, nreg, min_px, lut, g0)
 
     # Flatten to consecutive labels in raster order of first appearance.
     remap = np.full(nreg, -1, np.int32)
@@ -180,7 +200,7 @@ def _segment_kernel(theta, phi, lum, delta, a, b, c, region_mode, min_px, merge_
 
 
 @numba.njit(cache=True, nogil=True)
-def _absorb_small_regions(labels, parent, cnt, ml, mp, mt, nreg, min_px, lut):
+def _absorb_small_regions(labels, parent, cnt, ml, mp, mt, nreg, min_px, lut, g0):
     """Merge every region smaller than min_px pixels into its nearest adjacent region.
 
     The pixel grid is scanned once for pairs of 4-adjacent pixels of different regions;
@@ -229,7 +249,7 @@ def _absorb_small_regions(labels, parent, cnt, ml, mp, mt, nreg, min_px, lut):
             small_q = cnt[q] < min_px
             if not (small_r or small_q):
                 continue
-            d = _dist(ml[r], mp[r], mt[r], ml[q], mp[q], mt[q], lut)
+            d = _dist(ml[r], mp[r], mt[r], ml[q], mp[q], mt[q], lut, g0)
             if small_r and d < bestd[r]:
                 bestd[r] = d
                 best[r] = q
@@ -268,6 +288,7 @@ def segment_channels(theta, phi, lum, cfg: PerceptionConfig) -> np.ndarray:
         min_px,
         float(cfg.delta * cfg.merge),
         labels,
+        float(cfg.grey_chroma),
     )
     return labels
 
@@ -288,7 +309,8 @@ def segment(
         ``b``, ``c`` (Eq. 7, in [0, 1], a <= b), ``compare`` (``"pixel"`` as in the
         thesis or ``"region"``: the pixel is compared with the neighbouring region's
         running mean), ``min_size`` (fraction of the image below which a region is
-        merged into its nearest neighbour; 0 = off).
+        merged into its nearest neighbour; 0 = off), ``grey_chroma`` (chromatic distance
+        from the grey axis below which intensity takes over from chromaticity; 0 = off).
 
     Returns
     -------

@@ -144,3 +144,21 @@ def test_map_metrics_merge_equals_add_and_summary():
     assert sw["fbeta_max"] <= np.mean([s.fbeta_curve.max() for s in scores]) + 1e-12
     assert len(sw["pr_curve"]["precision"]) == 256
     assert np.isnan(MapMetrics().summary()["mae"])
+
+
+def test_paired_difference():
+    from curiosa.errors import ParameterError
+    from curiosa.metrics import paired_difference
+
+    a = np.array([0.5, 0.7, 0.9, np.nan])
+    b = np.array([0.4, 0.6, 0.8, 0.3])
+    mean, lo, hi = paired_difference(a, b)  # the NaN pair is dropped
+    assert mean == pytest.approx(0.1) and lo == pytest.approx(0.1) and hi == pytest.approx(0.1)
+    rng = np.random.default_rng(1)
+    x = rng.random(400)
+    mean, lo, hi = paired_difference(x + 0.05 + rng.normal(0, 0.2, 400), x)
+    assert lo < mean < hi and lo > 0.0  # 0.05 over 400 pairs with sd 0.2: clearly ahead
+    mean, lo, hi = paired_difference(x + rng.normal(0, 0.2, 400), x)
+    assert lo < 0.0 < hi
+    with pytest.raises(ParameterError, match="1-D of one length"):
+        paired_difference(np.zeros(3), np.zeros(4))

@@ -145,6 +145,22 @@ def test_segment_regions_are_connected():
         assert n == 1
 
 
+def test_grey_object_on_grey_wall_is_its_own_region():
+    """Two greys 40 levels apart (a stone statue on a stone wall): with the thesis's
+    alpha, which looks at intensity only, mid-grey pixels are compared by their
+    chromaticity, which is noise near the grey axis, and the two merge; ``grey_chroma``
+    lets intensity decide there."""
+    img = np.full((H, W, 3), 110, np.uint8)
+    img[60:180, 100:220] = 150
+    img = add_noise(img, 1.5)
+    inside = (slice(70, 170), slice(110, 210))
+    outside = (slice(0, 50), slice(0, W))
+    lab = segment(img)
+    assert set(np.unique(lab[inside])).isdisjoint(np.unique(lab[outside]))
+    lab_thesis_alpha = segment(img, grey_chroma=0.0)
+    assert set(np.unique(lab_thesis_alpha[inside])) & set(np.unique(lab_thesis_alpha[outside]))
+
+
 def test_hard_shadow_does_not_split_the_floor():
     """A floor with a hard cast shadow (RGB halved) stays one region: chromaticity does
     not change under a shadow."""

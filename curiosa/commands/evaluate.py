@@ -249,6 +249,25 @@ def _size_lines(s: dict) -> list[str]:
     return out + [""]
 
 
+def _paired_note(s: dict, ours: str, peer: str, key: str) -> str:
+    """", difference +0.007, paired 95 % CI [-0.004, +0.017]" over the images both have."""
+    import numpy as np
+
+    from ..metrics import paired_difference
+
+    pairs = [
+        (im["scores"][ours][key], im["scores"][peer][key])
+        for im in s.get("images", [])
+        if ours in im["scores"] and peer in im["scores"] and key in im["scores"][ours]
+        and key in im["scores"][peer]
+    ]
+    if len(pairs) < 2:
+        return ""
+    a, b = np.array(pairs, np.float64).T
+    mean, lo, hi = paired_difference(a, b)
+    return f", difference {mean:+.3f}, paired 95 % CI [{lo:+.3f}, {hi:+.3f}]"
+
+
 def _target_lines(s: dict) -> list[str]:
     """The issue's targets, checked on one dataset's figures."""
     m = s["methods"]
@@ -269,9 +288,11 @@ def _target_lines(s: dict) -> list[str]:
             f, mae = m[r]["thesis"]["f"], m[r]["map"]["mae"]
             out.append(
                 f"- {r}: thesis F {f:.3f} vs best peer {best_f} {m[best_f]['thesis']['f']:.3f} "
-                f"({'ahead' if f > m[best_f]['thesis']['f'] else 'behind'}); MAE {mae:.3f} vs "
+                f"({'ahead' if f > m[best_f]['thesis']['f'] else 'behind'}"
+                f"{_paired_note(s, r, best_f, 'f')}); MAE {mae:.3f} vs "
                 f"best peer {best_mae} {m[best_mae]['map']['mae']:.3f} "
-                f"({'ahead' if mae < m[best_mae]['map']['mae'] else 'behind'})."
+                f"({'ahead' if mae < m[best_mae]['map']['mae'] else 'behind'}"
+                f"{_paired_note(s, r, best_mae, 'mae')})."
             )
     return out + ([""] if out else [])
 
