@@ -19,6 +19,7 @@ from curiosa.semantics import (
     WordLearner,
     detect_ambiguity,
 )
+from curiosa.semantics.classifier import KernelWords
 from curiosa.semantics.core import check_features
 
 FAST = dict(population=16, generations=15, patience=6)
@@ -267,3 +268,102 @@ def test_bad_parameters_raise():
         wl.fit()
     with pytest.raises(ParameterError, match="min_share"):
         WordLearner(min_share=1.5).observe([[1.0, 2.0, 3.0]], ["red"]).fit()
+
+
+# ------------------------------------------------------------------ default-config scoring
+
+
+def test_held_out_prediction_matches_refitting_without_the_observation():
+    corpus = Corpus(_fix(make_world(5, 10)))
+    protos = np.array([PROTOS[w] for w in corpus.words])
+    d = np.linalg.norm(corpus.X[:, None] - protos[None], axis=2)
+    d[~corpus.allowed] = np.inf
+    a = np.where(d.min(axis=1) < 15, d.argmin(axis=1), -1)
+    clf = GaussianWords(reject=None, held_out_fallback=False)
+    got = clf.predict_held_out(corpus.X, a, corpus.n_words, corpus.w, corpus.obs)
+    for q in range(len(corpus.observations)):
+        mine = corpus.obs == q
+        ref = GaussianWords(reject=None).fit(corpus.X, np.where(mine, -1, a), corpus.n_words,
+                                             corpus.w)
+        assert np.array_equal(got[mine], ref.predict(corpus.X[mine])[0])
+    kern = KernelWords(reject=None, held_out_fallback=False, bandwidth=5.0)
+    got = kern.predict_held_out(corpus.X, a, corpus.n_words, corpus.w, corpus.obs)
+    for q in range(len(corpus.observations)):
+        mine = corpus.obs == q
+        ref = KernelWords(reject=None, bandwidth=5.0).fit(
+            corpus.X, np.where(mine, -1, a), corpus.n_words, corpus.w)
+        assert np.array_equal(got[mine], ref.predict(corpus.X[mine])[0])
+    # a word whose only examples are in q: absent there (feature 1 falls to word 0),
+    # unless the fallback keeps them
+    X = np.array([[0.0, 0, 0], [50.0, 0, 0], [1.0, 0, 0]])
+    lab, obs, w = np.array([0, 1, 0]), np.array([0, 0, 1]), np.ones(3)
+    assert GaussianWords(held_out_fallback=False, reject=None).predict_held_out(
+        X, lab, 2, w, obs).tolist() == [0, 0, 0]
+    assert GaussianWords(reject=None).predict_held_out(X, lab, 2, w, obs).tolist() == [0, 1, 0]
+
+
+def test_log_margin_threshold_is_the_geometric_mean_of_the_gap():
+    s = np.array([0.0, 0.02, 0.15, 0.30])
+    y = np.array([False, False, True, True])
+    t_lin, e_lin = GaussianWords(min_share=0.01)._best_threshold(s, y)
+    t_log, e_log = GaussianWords(min_share=0.01, log_margin=True)._best_threshold(s, y)
+    assert e_lin == e_log == 0
+    assert t_lin == pytest.approx(0.085) and t_log == pytest.approx(np.sqrt(0.02 * 0.15))
+
+
+def test_explain_away_gives_a_failing_words_features_to_the_next_word():
+    clf = GaussianWords(min_share=0.01, explain_away=True)
+    clf.thresholds_ = np.array([0.8, 0.2, 0.1])  # word 0 is rarely said
+    clf.n_words_ = 3
+    # one subject: feature 0 (area 0.6) slightly prefers word 0 over word 1
+    ll = np.array([[-1.0, -2.0, -9.0], [-9.0, -1.0, -9.0], [-9.0, -9.0, -1.0]])
+    lab = ll.argmax(axis=1)
+    w = np.array([0.6, 0.1, 0.3])
+    obs = np.zeros(3, dtype=np.int64)
+    plain = clf.said(clf.shares(lab, w, obs, 1))[0]
+    assert plain.tolist() == [False, False, True]  # word 1 (0.1 < 0.2) is lost
+    said, final = clf.explain_away_said(ll, lab, w, obs, 1)
+    assert said[0].tolist() == [False, True, True] and final.tolist() == [1, 1, 2]
+    # unnamed (rejected) features stay unnamed
+    said, final = clf.explain_away_said(ll, np.array([-1, 1, 2]), w, obs, 1)
+    assert final[0] == -1 and said[0].tolist() == [False, False, True]
+    with pytest.raises(ValueError, match="explain_away"):
+        GaussianWords(explain_away=True, views="majority")
+
+
+def test_default_and_thesis_scoring():
+    world = make_world(6, 14)
+    th = _learner(world, config="thesis").fit()
+    assert not th.classifier_.log_margin and not th.classifier_.explain_away
+    corpus = Corpus(_fix(world))
+    held = BeliefProblem(corpus, GaussianWords(min_share=0.01, learn_thresholds=True),
+                         20.0, score="held_out")
+    train = BeliefProblem(corpus, GaussianWords(min_share=0.01, learn_thresholds=True),
+                          20.0, score="train")
+    rng = np.random.default_rng(0)
+    genomes = [held.random_genome(rng) for _ in range(6)]
+    fh = [held.fitness(g) for g in genomes]
+    ft = [train.fitness(g) for g in genomes]
+    assert all(0.0 <= f <= 1.0 for f in fh) and fh != ft  # a different criterion
+    cons = BeliefProblem(corpus, GaussianWords(min_share=0.01, learn_thresholds=True), 20.0,
+                         consistency=0.5)
+    assert [cons.fitness(g) for g in genomes] != ft
+    with pytest.raises(ValueError, match="score"):
+        BeliefProblem(corpus, GaussianWords(), score="test")
+    with pytest.raises(ValueError, match="consistency"):
+        BeliefProblem(corpus, GaussianWords(), consistency=1.0)
+
+
+@pytest.mark.parametrize(
+    "kw, match",
+    [
+        (dict(score="test"), "score"),
+        (dict(consistency=-0.1), "consistency"),
+        (dict(explain_away=True, views="majority"), "explain_away"),
+    ],
+)
+def test_bad_scoring_parameters_raise(kw, match):
+    from curiosa.errors import ParameterError
+
+    with pytest.raises(ParameterError, match=match):
+        WordLearner(**kw).observe([[1.0, 2.0, 3.0]], ["red"]).fit()

@@ -44,11 +44,15 @@ class _Base:
     views : {"pool", "majority", "learned"}
         How per-view weights are combined (:class:`~.classifier.GaussianWords`); give
         the same as the learner so that only the feature-to-word link differs.
+    log_margin : bool
+        Learned thresholds at the geometric mean of the widest gap, as the default
+        learner (:class:`~.classifier.GaussianWords`).
     """
 
-    def __init__(self, seed: int = 0, views: str = "pool") -> None:
+    def __init__(self, seed: int = 0, views: str = "pool", log_margin: bool = True) -> None:
         self.seed = seed
         self.views = views
+        self.log_margin = log_margin
         self.observations_: list[Observation] = []
 
     def observe(self, features, utterances, weights=None):
@@ -62,7 +66,8 @@ class _Base:
 
     def _fit_thresholds(self, c: Corpus) -> None:
         lab = self._label(c.X)
-        self._clf = GaussianWords(min_share=0.01, learn_thresholds=True, views=self.views)
+        self._clf = GaussianWords(min_share=0.01, learn_thresholds=True, views=self.views,
+                                  log_margin=self.log_margin)
         self._clf.n_words_ = c.n_words
         sh = self._clf.describe_shares(lab, c.wv, c.obs, len(c.observations))
         self._clf.fit_thresholds(sh[c.tagged], c.U[c.tagged])
@@ -81,8 +86,10 @@ class CooccurrenceBaseline(_Base):
         Codebook size (capped by the number of training features).
     """
 
-    def __init__(self, n_codes: int = 48, seed: int = 0, views: str = "pool") -> None:
-        super().__init__(seed, views)
+    def __init__(
+        self, n_codes: int = 48, seed: int = 0, views: str = "pool", log_margin: bool = True
+    ) -> None:
+        super().__init__(seed, views, log_margin)
         self.n_codes = n_codes
 
     def fit(self):
@@ -146,9 +153,9 @@ class PrototypeOracle(_Base):
 
     def __init__(
         self, radius: float = 25.0, prototypes=None, seed: int = 0, views: str = "pool",
-        space=None,
+        space=None, log_margin: bool = True,
     ) -> None:
-        super().__init__(seed, views)
+        super().__init__(seed, views, log_margin)
         self.space = space
         self.radius = radius
         self.prototypes = dict(prototypes or COLOUR_PROTOTYPES)
@@ -166,7 +173,8 @@ class PrototypeOracle(_Base):
         near = np.argmin(d, axis=1)
         a = np.where(d.min(axis=1) < self.radius, near, -1)
         prob = BeliefProblem(c, GaussianWords(min_share=0.01, reject=None,
-                                              learn_thresholds=True, views=self.views),
+                                              learn_thresholds=True, views=self.views,
+                                              log_margin=self.log_margin),
                              proximity=20.0)
         a = prob.repair(a, np.random.default_rng(self.seed))
         _, self._fitted = prob.describe_all(a)

@@ -18,7 +18,8 @@ again whenever a belief is materialised.
   config: features farther than ``proximity`` from X(u) never join it).
 - Fitness (§4.3.3.2): train :class:`~.classifier.GaussianWords` on the belief, describe
   every observation, ``v_q = |U_m ∪ U_Bq| - |U_m ∩ U_Bq|`` (Eq. 26), fitness = mean over
-  observations of ``1 / (1 + v_q)``.
+  observations of ``1 / (1 + v_q)``. Default config (``score="held_out"``): each
+  observation is described by the classifier fitted without its own features.
 - Crossover (§4.3.3.4): one point over the ordered list of interpretations; a feature
   claimed by both parents' halves goes to one of the two words at random (repair), then
   coherence is restored.
@@ -69,6 +70,22 @@ class BeliefProblem(Problem[np.ndarray]):
     shared_pool : bool
         True (thesis): a feature looked at by one word and rejected leaves the pool of
         every word; False: each word has its own pool.
+    score : {"train", "held_out"}
+        How a belief is scored. ``"train"`` (thesis, §4.3.3.2): the classifier fitted
+        on the belief describes the observations it was fitted on. ``"held_out"``:
+        every observation is described by the classifier fitted without its own
+        features (:meth:`~.classifier.GaussianWords.predict_held_out`), and the share
+        thresholds are learned from those descriptions, so a belief is rewarded for
+        meanings that carry over to other objects, not for claiming an odd feature
+        that explains one object alone.
+    consistency : float
+        Weight λ in [0, 1) of the consistency term of the fitness (0 = thesis):
+        fitness = (1 - λ) · mean 1/(1 + v_q) + λ · mean over observations of the share
+        of the observation's area classified as words the tutor said there. Without
+        it, a rarely said word (a "black" learned from the yellow features of one
+        black-and-yellow object) can claim features that its high share threshold
+        never lets it name, and then steals them from the right word on new objects;
+        the term makes every such stolen feature cost fitness.
     """
 
     def __init__(
@@ -79,7 +96,17 @@ class BeliefProblem(Problem[np.ndarray]):
         seed_weighted: bool = False,
         spec_power: float = 4.0,
         shared_pool: bool = True,
+        score: str = "train",
+        consistency: float = 0.0,
     ) -> None:
+        if not 0.0 <= consistency < 1.0:
+            raise ValueError(f"consistency must be in [0, 1), got {consistency!r}")
+        self.consistency = float(consistency)
+        if score not in ("train", "held_out"):
+            raise ValueError(f"score must be 'train' or 'held_out', got {score!r}")
+        if score == "held_out" and not hasattr(classifier, "predict_held_out"):
+            raise ValueError("score='held_out' needs a classifier with predict_held_out")
+        self.score = score
         self.shared_pool = shared_pool
         self.spec_power = spec_power
         self.c = corpus
@@ -160,22 +187,55 @@ class BeliefProblem(Problem[np.ndarray]):
         return a
 
     # ------------------------------------------------------------------ fitness
-    def describe_all(self, a: np.ndarray) -> tuple[np.ndarray, GaussianWords]:
-        """(Q, K) bool words the belief's classifier says about every observation."""
+    def describe_all(
+        self, a: np.ndarray, fit: bool = True
+    ) -> tuple[np.ndarray, GaussianWords]:
+        said, clf, _ = self._describe(a, fit)
+        return said, clf
+
+    def _describe(
+        self, a: np.ndarray, fit: bool = True
+    ) -> tuple[np.ndarray, GaussianWords, np.ndarray]:
+        """(Q, K) bool words the belief's classifier says about every observation, the
+        classifier (fitted on every feature of the belief) and the first-pass word of
+        every feature (for the consistency term).
+
+        With ``score="held_out"`` the words are those said by the classifier fitted
+        without the observation's own features, and the learned share thresholds come
+        from these held-out descriptions; ``fit=False`` skips fitting the full
+        classifier (the fitness does not need it)."""
+        c = self.c
         clf = copy.copy(self.clf)
-        clf.fit(self.c.X, a, self.K, self.c.w)
-        lab, _ = clf.predict(self.c.X)
-        sh = clf.describe_shares(lab, self.c.wv, self.c.obs, self.Q)
+        explain = getattr(clf, "explain_away", False)
+        if self.score == "held_out":
+            lab, ll = clf.predict_held_out(c.X, a, self.K, c.w, c.obs, return_loglik=True)
+            clf.n_words_ = self.K
+            if fit:
+                clf.fit(c.X, a, self.K, c.w)
+        else:
+            clf.fit(c.X, a, self.K, c.w)
+            lab, _ = clf.predict(c.X)
+            ll = clf._scores(c.X)[0] if explain else None
+        sh = clf.describe_shares(lab, c.wv, c.obs, self.Q)
         if clf.learn_thresholds:
-            tg = self.c.tagged
-            clf.fit_thresholds(sh[tg], self.c.U[tg])
-        return clf.said(sh), clf
+            tg = c.tagged
+            clf.fit_thresholds(sh[tg], c.U[tg])
+        if explain:
+            said, _ = clf.explain_away_said(ll, lab, c.w, c.obs, self.Q)
+            return said, clf, lab
+        return clf.said(sh), clf, lab
 
     def fitness(self, genome: np.ndarray) -> float:
-        said, _ = self.describe_all(genome)
-        t = self.c.tagged
-        v = np.sum(said[t] ^ self.c.U[t], axis=1)  # Eq. 26
-        return float(np.mean(1.0 / (1.0 + v)))
+        said, _, lab = self._describe(genome, fit=False)
+        c = self.c
+        t = c.tagged
+        v = np.sum(said[t] ^ c.U[t], axis=1)  # Eq. 26
+        f = float(np.mean(1.0 / (1.0 + v)))
+        if self.consistency > 0:
+            ok = (lab >= 0) & c.allowed[np.arange(self.N), np.maximum(lab, 0)]
+            cons = np.bincount(c.obs, c.w * ok, minlength=self.Q)[t]  # c.w sums to 1 per obs
+            f = (1.0 - self.consistency) * f + self.consistency * float(np.mean(cons))
+        return f
 
     # ------------------------------------------------------------------ operators
     def crossover(self, a: np.ndarray, b: np.ndarray, rng: np.random.Generator):

@@ -152,6 +152,37 @@ def run(
             abl[name] = {"exact": r["exact"], "exact_sd": r["exact_sd"]}
             log(f"features: {name:50s} {100 * r['exact']:.1f} %")
         res["ablation"] = abl
+        # How the GA scores a belief (issue 5: the evolved beliefs overfit the training
+        # tags): the default row is the main table's; GA seeds 1 and 2 show the spread.
+        scoring = {
+            "training observations, arithmetic margin (thesis fitness)": dict(
+                score="train", log_margin=False),
+            "training observations, geometric margin": dict(score="train"),
+            "held-out observations, arithmetic margin": dict(log_margin=False),
+            "held-out observations, geometric margin (default)": dict(),
+            "default + consistency term (λ = 0.25)": dict(consistency=0.25),
+            "default + description by elimination": dict(explain_away=True),
+        }
+        sco = {}
+        for name, kw in scoring.items():
+            if name.endswith("(default)"):
+                r = cv["colour"]["learner (default)"]
+                sco[name] = {"exact": r["exact"], "exact_sd": r["exact_sd"]}
+                continue
+            r = cross_validate(lambda kw=kw: WordLearner(seed=0, **kw), data, "colour", folds,
+                               repeats)
+            sco[name] = {"exact": r["exact"], "exact_sd": r["exact_sd"]}
+            log(f"scoring: {name:60s} {100 * r['exact']:.1f} %")
+        if not quick:
+            for s in (1, 2):
+                for name, kw in (("thesis fitness", dict(score="train", log_margin=False)),
+                                 ("default", dict())):
+                    r = cross_validate(lambda kw=kw, s=s: WordLearner(seed=s, **kw), data,
+                                       "colour", folds, repeats)
+                    sco[f"{name}, GA seed {s}"] = {"exact": r["exact"],
+                                                   "exact_sd": r["exact_sd"]}
+                    log(f"scoring: {name}, GA seed {s}: {100 * r['exact']:.1f} %")
+        res["scoring"] = sco
         curves = {}
         for name, mk in {
             "learner (default)": _learner("default"),
@@ -268,8 +299,9 @@ def markdown(res: dict) -> str:
         "spans `L*` 40-85); (3) the turntable seen through holes (a handle: `L* < 13`, "
         "`C* < 6`, not touching the border) is background too; (4) each cluster keeps "
         "its area *per view*, so a rule may describe every view on its own. "
-        "**Description rule** (default, unchanged): all views pooled, a word is said "
-        "when its features cover at least its learned share of the object's area. "
+        "**Description rule** (default): all views pooled, a word is said "
+        "when its features cover at least its learned share of the object's area "
+        "(threshold at the geometric mean of the widest gap). "
         "Describing each view separately and saying the words of the majority of views "
         "(or of a learned fraction of them) was measured worse (table below): the tutor "
         "names a colour seen in one view only (the apple on one side of obj45's mug). "
@@ -313,6 +345,19 @@ def markdown(res: dict) -> str:
               "Same learner (default config), colour words, cross-validation:", "",
               "| features, rule | exact |", "| --- | --- |"]
         for name, r in res["ablation"].items():
+            L.append(f"| {name} | {_pct(r['exact'])} ± {100 * r['exact_sd']:.1f} |")
+    if res.get("scoring"):
+        L += ["", "## How a belief is scored (default learner, GA fitness)", "",
+              "Thesis fitness: the classifier fitted on a belief describes the observations "
+              "it was fitted on. Held-out: each training observation is described by the "
+              "classifier fitted without its own features (closed form, same cost), and "
+              "the per-word share thresholds are learned from these descriptions, so a "
+              "belief is rewarded for meanings that carry over to other objects. "
+              "Geometric margin: a learned threshold sits at the geometric mean of the "
+              "widest gap between shares with and without the word (held-out shares of a "
+              "secondary colour are 2-15 %). Colour words, cross-validation, GA seed 0 "
+              "unless stated:", "", "| scoring | exact |", "| --- | --- |"]
+        for name, r in res["scoring"].items():
             L.append(f"| {name} | {_pct(r['exact'])} ± {100 * r['exact_sd']:.1f} |")
     L += ["", "## Keeping impertinent features from producing words", "",
           "Same learner, only the description rule changes (colour words, "

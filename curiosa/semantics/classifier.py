@@ -58,6 +58,18 @@ class GaussianWords:
         the belief is scored on (default config); else ``min_share`` for every word.
     views : {"pool", "majority", "learned"}
         How the views of a subject are combined (module docstring).
+    explain_away : bool
+        Description by elimination (:meth:`explain_away_said`): a word whose features
+        fall short of its threshold gives them to the next most probable word still in
+        the running, the word furthest short first, until every word left either is said
+        or holds nothing. Only with ``views="pool"``.
+    log_margin : bool
+        Learned thresholds sit at the geometric (not arithmetic) mean of the widest
+        gap between the shares of observations with and without the word, and the
+        widest gap is measured as a ratio.
+    held_out_fallback : bool
+        In :meth:`predict_held_out`, a word whose examples all come from the held-out
+        observation keeps them (True) rather than being absent there.
     """
 
     var_floor: float = 16.0
@@ -66,6 +78,13 @@ class GaussianWords:
     prior: str = "uniform"
     learn_thresholds: bool = False
     views: str = "pool"
+    explain_away: bool = False
+    log_margin: bool = False
+    held_out_fallback: bool = True
+
+    def __post_init__(self) -> None:
+        if self.explain_away and self.views != "pool":
+            raise ValueError("explain_away needs views='pool'")
 
     def fit(self, X: np.ndarray, labels: np.ndarray, n_words: int, w: np.ndarray | None = None):
         """Estimate each word's mean and variance from the features labelled with it.
@@ -124,6 +143,131 @@ class GaussianWords:
             rej = maha[np.arange(len(X)), best] > self._thr
             best = np.where(rej, -1, best)
         return best, post
+
+    def predict_held_out(
+        self, X: np.ndarray, labels: np.ndarray, n_words: int, w: np.ndarray, obs: np.ndarray,
+        return_loglik: bool = False,
+    ) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
+        """Word index of every feature by the classifier fitted *without its own
+        observation* (leave-one-observation-out), in closed form.
+
+        The word Gaussians are sums over features, so the parameters that observation q
+        would get without its own examples are the totals minus q's contribution; each
+        feature of q is then classified with them. A belief that claims an odd feature
+        of one object for a word no longer explains that object by itself (the held-out
+        fitness of :class:`~.beliefs.BeliefProblem`, ``score="held_out"``).
+
+        Parameters
+        ----------
+        X : (N, d) features; labels : (N,) word index of each feature or -1 (the belief);
+        n_words : int; w : (N,) weights; obs : (N,) observation index of each feature.
+
+        Returns
+        -------
+        (N,) int: word index, or -1 when no word has examples outside the observation
+        (or the reject option fires); with ``return_loglik`` also the (N, K) held-out
+        log-likelihoods (-inf for words without examples outside the observation).
+        """
+        X = np.asarray(X, dtype=float)
+        lab = np.asarray(labels)
+        obs = np.asarray(obs, dtype=np.int64)
+        w = np.asarray(w, dtype=float)
+        n, d = X.shape
+        q_n = int(obs.max()) + 1 if n else 0
+        sel = lab >= 0
+        idx = obs[sel] * n_words + lab[sel]
+        m = q_n * n_words
+        ws = w[sel]
+        s0 = np.bincount(idx, ws, minlength=m).reshape(q_n, n_words)
+        s1 = np.stack(
+            [np.bincount(idx, ws * X[sel, j], minlength=m) for j in range(d)], axis=1
+        ).reshape(q_n, n_words, d)
+        s2 = np.stack(
+            [np.bincount(idx, ws * X[sel, j] ** 2, minlength=m) for j in range(d)], axis=1
+        ).reshape(q_n, n_words, d)
+        t0, t1, t2 = s0.sum(axis=0)[None], s1.sum(axis=0)[None], s2.sum(axis=0)[None]
+        h0, h1, h2 = t0 - s0, t1 - s1, t2 - s2  # u's examples outside q
+        if self.held_out_fallback:
+            # a word all of whose examples come from q has nothing else to be learned
+            # from: q keeps its own examples for it (else the word is never said there
+            # and its threshold cannot be learned, e.g. every word after one exposure)
+            own = (h0 <= 1e-12) & (t0 > 1e-12)
+            h0 = np.where(own, t0, h0)
+            h1 = np.where(own[:, :, None], t1, h1)
+            h2 = np.where(own[:, :, None], t2, h2)
+        present = h0 > 1e-12
+        safe = np.where(present, h0, 1.0)[:, :, None]
+        mean = h1 / safe
+        var = np.maximum(h2 / safe - mean * mean, self.var_floor)
+        if self.prior == "weight":
+            p = np.where(present, h0, 0.0)
+            logp = np.log(np.maximum(p / np.maximum(p.sum(axis=1, keepdims=True), 1e-300),
+                                     1e-300))
+        else:
+            logp = np.zeros((q_n, n_words))
+        diff = X[:, None, :] - mean[obs]
+        maha = np.sum(diff * diff / var[obs], axis=2)
+        ll = -0.5 * (maha + np.sum(np.log(var), axis=2)[obs]) + logp[obs]
+        ll[~present[obs]] = -np.inf
+        best = np.argmax(ll, axis=1)
+        out = np.where(np.isfinite(ll[np.arange(n), best]), best, -1)
+        if self.reject is not None:
+            thr = float(chi2.ppf(self.reject, d))
+            out = np.where(maha[np.arange(n), best] > thr, -1, out)
+        return (out, ll) if return_loglik else out
+
+    def explain_away_said(
+        self, loglik: np.ndarray, labels: np.ndarray, w: np.ndarray, obs: np.ndarray,
+        n_obs: int,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Words said by elimination, and the final word of every feature.
+
+        Every word starts in the running for every observation. Each round, features
+        take their most probable word still in the running (features with
+        ``labels < 0``, rejected, stay unnamed); a word holding part of an observation
+        below its threshold is *failing*, and the failing word furthest below its
+        threshold (largest threshold - share) leaves that observation's running. It
+        stops when no observation has a failing word: every feature is then named by a
+        word that is said. Why: a word that is rarely said (high threshold) otherwise
+        keeps the features it wins, and the right word of a new object can fall
+        below its own threshold (the yellow of a green-and-yellow box classified
+        "black" because "black" was learned from one black-and-yellow box whose black
+        print no segment shows).
+
+        Parameters
+        ----------
+        loglik : (N, K) per-feature word log-likelihoods; labels : (N,) first-pass word
+        of each feature (-1 = unnamed); w : (N,) weights; obs : (N,) observation index.
+
+        Returns
+        -------
+        said : (n_obs, K) bool; labels : (N,) int
+        """
+        ll = np.asarray(loglik, dtype=float)
+        k_n = ll.shape[1]
+        t = getattr(self, "thresholds_", None)
+        thr = np.full(k_n, self.min_share) if t is None else np.asarray(t, dtype=float)
+        thr = np.maximum(thr, 1e-12)
+        unnamed = np.asarray(labels) < 0
+        alive = np.ones((n_obs, k_n), dtype=bool)
+        rows = np.arange(len(ll))
+        obs = np.asarray(obs, dtype=np.int64)
+        w = np.asarray(w, dtype=float)
+        tot = np.maximum(np.bincount(obs, w, minlength=n_obs), 1e-300)
+        for _ in range(k_n + 1):
+            llm = np.where(alive[obs], ll, -np.inf)
+            lab = np.argmax(llm, axis=1)
+            lab = np.where(unnamed | ~np.isfinite(llm[rows, lab]), -1, lab)
+            ok = lab >= 0
+            sh = np.bincount(obs[ok] * k_n + lab[ok], w[ok], minlength=n_obs * k_n).reshape(
+                n_obs, k_n) / tot[:, None]
+            fail = alive & (sh > 0) & (sh < thr[None, :])
+            hit = fail.any(axis=1)
+            if not hit.any():
+                break
+            worst = np.argmax(np.where(fail, thr[None, :] - sh, -np.inf), axis=1)
+            alive[np.flatnonzero(hit), worst[hit]] = False
+        return alive & (sh > 0) & (sh >= thr[None, :]), lab
 
     def shares(self, labels: np.ndarray, w: np.ndarray, obs: np.ndarray, n_obs: int) -> np.ndarray:
         """(n_obs, n_words) share of each observation's weight won by each word."""
@@ -186,8 +330,15 @@ class GaussianWords:
         v = np.unique(np.concatenate([[0.0], s, [1.0]]))
         if v.size < 2:
             return t0, int(np.sum(y != (s >= t0)))
-        cand = 0.5 * (v[:-1] + v[1:])
-        gap = v[1:] - v[:-1]
+        if self.log_margin:
+            # shares are proportions: the margin between 2 % and 30 % is a ratio, so
+            # the threshold sits at the geometric mean of the gap's ends
+            lo = np.maximum(v[:-1], max(self.min_share, 1e-3))
+            cand = np.sqrt(lo * v[1:])
+            gap = np.log(v[1:] / lo)
+        else:
+            cand = 0.5 * (v[:-1] + v[1:])
+            gap = v[1:] - v[:-1]
         keep = cand >= self.min_share
         if not keep.any():
             return t0, int(np.sum(y != (s >= t0)))
@@ -260,6 +411,9 @@ class GaussianWords:
             "prior": self.prior,
             "learn": self.learn_thresholds,
             "views": self.views,
+            "explain_away": self.explain_away,
+            "log_margin": self.log_margin,
+            "held_out_fallback": self.held_out_fallback,
             "fractions": None
             if getattr(self, "fractions_", None) is None
             else [float(f) for f in self.fractions_],
@@ -275,7 +429,8 @@ class GaussianWords:
     @classmethod
     def from_dict(cls, d: dict) -> GaussianWords:
         c = cls(d["var_floor"], d["reject"], d["min_share"], d["prior"], d.get("learn", False),
-                d.get("views", "pool"))
+                d.get("views", "pool"), d.get("explain_away", False),
+                d.get("log_margin", False), d.get("held_out_fallback", True))
         c.means_ = np.array(d["means"], dtype=float).reshape(len(d["present"]), -1)
         c.vars_ = np.array(d["vars"], dtype=float).reshape(c.means_.shape)
         c.present_ = np.array(d["present"], dtype=bool)
@@ -342,6 +497,42 @@ class KernelWords(GaussianWords):
                 nearest[:, j] = d2[:, cols].min(axis=1)
         return loglik, nearest
 
+    def predict_held_out(self, X, labels, n_words, w, obs, return_loglik=False):
+        """Leave-one-observation-out prediction (as
+        :meth:`GaussianWords.predict_held_out`): each feature is scored by the kernels
+        of the examples of *other* observations (its own when a word has no other);
+        no reject option or prior in this pass."""
+        X = np.asarray(X, dtype=float)
+        lab = np.asarray(labels)
+        obs = np.asarray(obs, dtype=np.int64)
+        w = np.asarray(w, dtype=float)
+        n = len(X)
+        sel = np.flatnonzero(lab >= 0)
+        ll = np.full((n, n_words), -np.inf)
+        if sel.size:
+            s = X[sel]
+            d2 = (np.sum(X * X, axis=1)[:, None] + np.sum(s * s, axis=1)[None, :]
+                  - 2.0 * X @ s.T)
+            d2 = np.maximum(d2, 0.0) / self.bandwidth**2
+            other = obs[:, None] != obs[sel][None, :]
+            m = d2.min(axis=1, keepdims=True)
+            kern = np.exp(-0.5 * (d2 - m))
+            onehot = np.zeros((sel.size, n_words))
+            onehot[np.arange(sel.size), lab[sel]] = w[sel]
+            w_out = other.astype(float) @ onehot  # (N, K) example weight outside q
+            dens_out = (kern * other) @ onehot
+            if self.held_out_fallback:
+                w_all = np.broadcast_to(onehot.sum(axis=0), w_out.shape)
+                own = (w_out <= 1e-12) & (w_all > 1e-12)
+                dens_out = np.where(own, kern @ onehot, dens_out)
+                w_out = np.where(own, w_all, w_out)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                ll = np.log(dens_out / np.where(w_out > 0, w_out, 1.0)) - 0.5 * m
+            ll[w_out <= 1e-12] = -np.inf
+        best = np.argmax(ll, axis=1)
+        out = np.where(np.isfinite(ll[np.arange(n), best]), best, -1)
+        return (out, ll) if return_loglik else out
+
     def to_dict(self) -> dict:
         d = super().to_dict()
         d.update(kind="kernel", bandwidth=self.bandwidth, samples=self.samples_.tolist(),
@@ -352,7 +543,7 @@ class KernelWords(GaussianWords):
     def from_dict(cls, d: dict) -> KernelWords:
         g = GaussianWords.from_dict(d)
         c = cls(g.var_floor, g.reject, g.min_share, g.prior, g.learn_thresholds, g.views,
-                d["bandwidth"])
+                g.explain_away, g.log_margin, g.held_out_fallback, bandwidth=d["bandwidth"])
         c.__dict__.update({k: v for k, v in g.__dict__.items() if k.endswith("_") or k == "_thr"})
         dim = c.means_.shape[1]
         c.samples_ = np.array(d["samples"], dtype=float).reshape(-1, dim)

@@ -83,6 +83,9 @@ COLOUR_SEGMENTATION = {
     "compare": "region",
     "min_size": 0.0005,
     "merge": 1.0,
+    # the grey-axis damping of alpha (issue 4's segmentation change) was not there when
+    # these features were measured; with it colour CV is the same (60.0 %, GA seed 0)
+    "grey_chroma": 0.0,
 }
 BG_L = 20.0
 BG_CHROMA = 12.0

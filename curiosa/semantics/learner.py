@@ -15,11 +15,16 @@ Two configurations (spec §11):
   interpretations drawn by area x cross-situational specificity (how much of the
   feature's neighbourhood was seen with the word); a word is said when the features it
   wins cover at least a per-word share of the subject's area, learned with the belief
-  (margin-maximising threshold); singleton utterance sets count as disambiguating. The
-  reject option, a kernel-density classifier and per-view description rules are
-  available (``reject``, ``classifier="kernel"``, ``views="majority"`` / ``"learned"``)
-  but measured no better on COIL-100 (see ``bench/results/semantics.md``,
-  ``curiosa bench semantics``).
+  (margin-maximising threshold, at the geometric mean of the widest gap:
+  ``log_margin``); singleton utterance sets count as disambiguating; a belief is scored
+  on *held-out* descriptions (``score="held_out"``: every training observation described
+  by the classifier fitted without its own features, thresholds learned from those), so
+  the GA prefers meanings that carry over to new objects. The reject option, a
+  kernel-density classifier, per-view description rules, a consistency term in the
+  fitness and description by elimination are available (``reject``,
+  ``classifier="kernel"``, ``views="majority"`` / ``"learned"``, ``consistency``,
+  ``explain_away``) but measured no better on COIL-100 (see
+  ``bench/results/semantics.md``, ``curiosa bench semantics``).
 """
 
 from __future__ import annotations
@@ -65,6 +70,10 @@ LEARNER_CONFIGS: dict[str, dict] = {
         classifier="gaussian",
         bandwidth=6.0,
         views="pool",
+        score="train",
+        consistency=0.0,
+        explain_away=False,
+        log_margin=False,
     ),
     "default": dict(
         proximity=20.0,
@@ -78,6 +87,10 @@ LEARNER_CONFIGS: dict[str, dict] = {
         classifier="gaussian",
         bandwidth=6.0,
         views="pool",
+        score="held_out",
+        consistency=0.0,
+        explain_away=False,
+        log_margin=True,
     ),
 }
 
@@ -153,6 +166,22 @@ class WordLearner:
         (:class:`~.classifier.GaussianWords`). Per view measured worse on COIL-100 than
         pooling (``bench/results/semantics.md``): a colour seen in a few views only (the
         apple on one side of a mug) is still named by the tutor.
+    score : {"train", "held_out"}
+        How the GA scores a belief (:class:`~.beliefs.BeliefProblem`): describing the
+        observations with the classifier fitted on them (thesis), or each with the
+        classifier fitted without its own features (default; 5 x 5-fold CV on the 38
+        COIL objects, with ``log_margin``: colour 57 -> 60-64 % over GA seeds 0-2).
+    consistency : float
+        Weight in [0, 1) of the fitness term rewarding features classified as words
+        said with them (0 in both configs; 0.1-0.5 measured 50-55 % colour exact,
+        2 x 5-fold CV, against 57-59 % without).
+    explain_away : bool
+        Description by elimination (:meth:`~.classifier.GaussianWords.explain_away_said`);
+        off in both configs (with the default scoring 55.3 % against 60.0 %, 5 x 5-fold).
+    log_margin : bool
+        Learned share thresholds at the geometric mean of the widest gap (default
+        config): held-out shares of a secondary colour are small (2-15 %), and the
+        arithmetic midpoint of 2 % and 30 % would miss most of them.
     uncertain : float
         Posterior below which a feature is "uncertain" (robot-to-human questions, §4.4).
     seed : int
@@ -190,6 +219,10 @@ class WordLearner:
         classifier: str | None = None,
         bandwidth: float | None = None,
         views: str | None = None,
+        score: str | None = None,
+        consistency: float | None = None,
+        explain_away: bool | None = None,
+        log_margin: bool | None = None,
         uncertain: float = 0.6,
         seed: int = 0,
     ) -> None:
@@ -212,6 +245,10 @@ class WordLearner:
         self.classifier = classifier
         self.bandwidth = bandwidth
         self.views = views
+        self.score = score
+        self.consistency = consistency
+        self.explain_away = explain_away
+        self.log_margin = log_margin
         self.uncertain = uncertain
         self.seed = seed
         self.observations_: list[Observation] = []
@@ -222,7 +259,8 @@ class WordLearner:
             "config", "population", "generations", "elite", "crossover_rate",
             "mutation_rate", "saturation", "patience", "proximity", "seed_weighted",
             "reject", "min_share", "var_floor", "singletons", "learn_thresholds", "shared_pool",
-            "classifier", "bandwidth", "views", "uncertain", "seed",
+            "classifier", "bandwidth", "views", "score", "consistency", "explain_away",
+            "log_margin", "uncertain", "seed",
         ]
         return {k: getattr(self, k) for k in keys}
 
@@ -234,7 +272,8 @@ class WordLearner:
         p = dict(LEARNER_CONFIGS[self.config])
         for k in (
             "seed_weighted", "min_share", "var_floor", "singletons", "learn_thresholds",
-            "shared_pool", "classifier", "bandwidth", "views",
+            "shared_pool", "classifier", "bandwidth", "views", "score",
+            "consistency", "explain_away", "log_margin",
         ):
             if getattr(self, k) is not None:
                 p[k] = getattr(self, k)
@@ -249,6 +288,12 @@ class WordLearner:
             raise ParameterError(
                 f"views must be 'pool', 'majority' or 'learned', got {p['views']!r}"
             )
+        if p["score"] not in ("train", "held_out"):
+            raise ParameterError(f"score must be 'train' or 'held_out', got {p['score']!r}")
+        if p["explain_away"] and p["views"] != "pool":
+            raise ParameterError("explain_away needs views='pool'")
+        if not 0.0 <= p["consistency"] < 1.0:
+            raise ParameterError(f"consistency must be in [0, 1), got {p['consistency']!r}")
         if p["proximity"] is not None and p["proximity"] <= 0:
             raise ParameterError(f"proximity must be > 0 or None, got {p['proximity']!r}")
         return p
@@ -312,13 +357,15 @@ class WordLearner:
         t0 = time.perf_counter()
         corpus = Corpus(self.observations_)
         clf_kw = dict(reject=p["reject"], min_share=p["min_share"], var_floor=p["var_floor"],
-                      learn_thresholds=p["learn_thresholds"], views=p["views"])
+                      learn_thresholds=p["learn_thresholds"], views=p["views"],
+                      explain_away=p["explain_away"], log_margin=p["log_margin"])
         if p["classifier"] == "kernel":
             clf = KernelWords(**clf_kw, bandwidth=p["bandwidth"])
         else:
             clf = GaussianWords(**clf_kw)
         problem = BeliefProblem(
-            corpus, clf, p["proximity"], p["seed_weighted"], shared_pool=p["shared_pool"]
+            corpus, clf, p["proximity"], p["seed_weighted"], shared_pool=p["shared_pool"],
+            score=p["score"], consistency=p["consistency"],
         )
         initial = []
         prev = getattr(self, "assignment_", None)
@@ -370,12 +417,17 @@ class WordLearner:
         """
         self._check_fitted()
         x, w = check_features(features, weights, self.dim_)
-        lab, post = self.classifier_.predict(x)
+        clf = self.classifier_
+        lab, post = clf.predict(x)
         wv = view_weights(w)
         wv = wv / wv.sum()
         obs = np.zeros(len(x), dtype=np.int64)
-        said = self.classifier_.said(self.classifier_.describe_shares(lab, wv, obs, 1))[0]
         w = wv.sum(axis=1)
+        if getattr(clf, "explain_away", False):
+            said, lab = clf.explain_away_said(clf._scores(x)[0], lab, w, obs, 1)
+            said = said[0]
+        else:
+            said = clf.said(clf.describe_shares(lab, wv, obs, 1))[0]
         sh = self.classifier_.shares(lab, w, obs, 1)[0]
         out = []
         for k in np.flatnonzero(said):
