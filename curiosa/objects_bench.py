@@ -40,8 +40,9 @@ Measures
   (true cut-outs), then detection on held-out views restricted to one CPU core
   (``sched_setaffinity``, ``cv2.setNumThreads(1)``, one matching thread) within a 33 ms
   budget: ms per frame (mean, p95), share of frames within budget, detection rate under
-  the budget and without it; for SIFT also with the frame's keypoints computed on a
-  0.75x frame (the cheaper setting, fewer detections).
+  the budget and without it; for SIFT also two cheaper settings (fewer detections): the
+  frame's keypoints computed on a 0.75x frame, and descriptors sampled one octave coarser
+  than their keypoints (``train_object(coarse=True)``).
 """
 
 from __future__ import annotations
@@ -281,18 +282,22 @@ def _scale_test(views, n_scale, pool_objs, bg_test, rng, methods, progress) -> d
     old_threads = cv2.getNumThreads()
     cpus = _one_core()
     cv2.setNumThreads(1)
-    variants = [(m, m, {}) for m in methods]
-    if "sift" in methods:  # the cheaper setting: frame keypoints on a 0.75x frame
-        variants.insert(methods.index("sift") + 1, ("sift, frame x0.75", "sift",
-                                                    {"frame_scale": 0.75}))
-    out["variants"] = [name for name, _, _ in variants]
+    # (name, method, detector options, training options)
+    variants = [(m, m, {}, {}) for m in methods]
+    if "sift" in methods:  # cheaper settings: fewer detections for less CPU
+        at = methods.index("sift") + 1
+        variants[at:at] = [
+            ("sift, frame x0.75", "sift", {"frame_scale": 0.75}, {}),  # 0.75x frame
+            ("sift, coarse descriptors", "sift", {}, {"coarse": True}),  # sampled 1 octave up
+        ]
+    out["variants"] = [name for name, _, _, _ in variants]
     try:
-        for name, method, kw in variants:
+        for name, method, kw, train_kw in variants:
             det = KeypointDetector(method, budget_ms=33.0, threads=1, **kw)
             for o in objs:
                 pairs = [views(o, a) for a in LEARN_ANGLES]
                 det.add(train_object(o, [c for c, _ in pairs], [m for _, m in pairs],
-                                     method=method))
+                                     method=method, **train_kw))
             gid_obj = {o: o for o in objs}
             det.detect(tests[0][0].image)  # warm-up (index build)
             budget = _evaluate(det, gid_obj, tests, objs, budget_ms=33.0)

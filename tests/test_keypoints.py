@@ -10,11 +10,11 @@ from curiosa.detectors.keypoints import KeypointDetector, ObjectModel, train_obj
 from curiosa.errors import ParameterError
 
 
-def _trained(method="sift", objs=OBJ_IDS, **kw) -> KeypointDetector:
+def _trained(method="sift", objs=OBJ_IDS, coarse_train=False, **kw) -> KeypointDetector:
     det = KeypointDetector(method, budget_ms=None, **kw)
     for o in objs:
         pairs = [view(o, a) for a in LEARN]
-        det.fit_object(o, [c for c, _ in pairs], [m for _, m in pairs])
+        det.fit_object(o, [c for c, _ in pairs], [m for _, m in pairs], coarse=coarse_train)
     return det
 
 
@@ -200,3 +200,69 @@ def test_inlier_share_counts_the_matches_before_pose_clustering():
     assert status == "tried" and d is not None and d.inliers == n
     # the same 12 agreeing matches among 100 the template drew: a chance pose
     assert det._verify(7, 0, src, dst, (480, 640, 3), 200, None)[1] is None
+
+
+def test_coarse_octave_moves_descriptors_one_octave_up():
+    from curiosa.detectors.keypoints import _coarse_octave
+
+    def packed(octave, layer):
+        return (octave & 255) | (layer << 8)
+
+    assert _coarse_octave(packed(-1, 1)) == packed(0, 0)
+    assert _coarse_octave(packed(-1, 2)) == packed(0, 0)
+    assert _coarse_octave(packed(2, 2)) == packed(3, 0)
+
+
+def test_coarse_descriptors_same_keypoints_other_descriptors_still_detect():
+    from curiosa.detectors.keypoints import _detect_compute, _make_extractor
+
+    crop, mask = view(16, 0)
+    fine = train_object(16, [crop], [mask]).templates[0]
+    coarse = train_object(16, [crop], [mask], coarse=True).templates[0]
+    # the keypoints are SIFT's own; only where their descriptors are sampled changes
+    np.testing.assert_allclose(np.sort(coarse.points, axis=0), np.sort(fine.points, axis=0))
+    assert not np.allclose(coarse.descriptors, fine.descriptors)
+    det = _trained("sift", coarse_train=True)
+    assert all(m.coarse for m in det.models.values())
+    hits = sum(_hit(det, scene(o, a, None, bg, seed=a + bg), o)
+               for o in OBJ_IDS for a in HELD_OUT for bg in (0, 1))
+    assert hits >= 10, hits  # of 12
+    for bg in (0, 1):
+        assert det.detect(background(bg)[0]) == []
+    # frames are described as the models are: coarsely here, finely once a model is not
+    img = scene(16, 10, None, 0, seed=2).image
+    g = np.ascontiguousarray(img[..., 1])  # any grey image: both paths see the same one
+    ext = _make_extractor("sift", det.frame_features)
+    _, want = _detect_compute(ext, g, None, True)
+    np.testing.assert_array_equal(det.frame_features_of(g)[1], want)
+    det.add(train_object(1, [view(1, 0)[0]], [view(1, 0)[1]]))
+    _, want = _detect_compute(ext, g, None, False)
+    np.testing.assert_array_equal(det.frame_features_of(g)[1], want)
+    det.close()
+
+
+def test_coarse_flag_survives_serialisation_and_old_models_are_fine():
+    pairs = [view(16, a) for a in LEARN]
+    m = train_object(7, [c for c, _ in pairs], [k for _, k in pairs], coarse=True)
+    assert m.coarse and ObjectModel.from_bytes(m.to_bytes()).coarse
+    m.coarse = False
+    assert not ObjectModel.from_bytes(m.to_bytes()).coarse
+    # ORB has no octave pyramid of that kind: the flag is ignored
+    assert not train_object(7, [pairs[0][0]], [pairs[0][1]], method="orb", coarse=True).coarse
+
+
+def test_index_candidates_group_matches_by_template(sift):
+    s = scene(16, 10, 19, 0, seed=2)
+    fpts, fdesc, fattr = sift._frame_features(s.image)
+    cands = sift._index_candidates(np.hstack([fpts, fattr]), fdesc, None)
+    assert cands
+    counts = [c[0] for c in cands]
+    assert counts == sorted(counts, reverse=True)
+    for n, label, rank, src, dst, votes in cands:
+        assert n == len(src) == len(dst) >= sift.min_matches and votes >= n
+        t = sift.models[label].templates[rank]
+        tp = np.hstack([t.points, np.column_stack([t.angles, t.scales])])
+        # every match of a candidate holds a keypoint of that very template
+        assert all(np.any(np.all(tp == row, axis=1)) for row in src)
+        assert all(np.any(np.all(np.hstack([fpts, fattr]) == row, axis=1)) for row in dst)
+    assert cands[0][1] == 16

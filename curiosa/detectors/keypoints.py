@@ -92,6 +92,37 @@ def _make_extractor(method: str, nfeatures: int):
     raise ParameterError(f"unknown keypoint method {method!r}; choose one of {METHODS}")
 
 
+def _coarse_octave(packed: int) -> int:
+    """SIFT's packed octave field moved one octave up, layer 0 (see :func:`_detect_compute`)."""
+    o = packed & 255
+    o = o - 256 if o >= 128 else o
+    return (o + 1) & 255
+
+
+def _detect_compute(ext, g: np.ndarray, mask, coarse: bool):
+    """Keypoints and descriptors of one grey image.
+
+    With ``coarse`` (SIFT only), every descriptor is sampled from the Gaussian image one
+    octave coarser than the keypoint's (layer 0, same size and orientation, so the same
+    image region): OpenCV's SIFT finds most keypoints in its 2x upsampled first octave and
+    samples their descriptors there, on a grid four times denser than the image's own
+    pixels. Sampling at half that density saves about a third of the frame's feature time
+    (88 -> 56 ms CPU on 320 x 240 frames with ~800 keypoints) while the upsampled octave
+    still *detects* the fine keypoints, which give most true matches; but the coarser
+    descriptors match fewer of them (50 learned COIL objects, 200 held-out views, tuning
+    seed 11: detection 62.5 -> 54 %, full search 136 -> 98 ms CPU), so it is an option,
+    not the default. Templates and frames must be described the same way.
+    """
+    if not coarse:
+        return ext.detectAndCompute(g, mask)
+    kps = ext.detect(g, mask)
+    if not kps:
+        return kps, None
+    for k in kps:
+        k.octave = _coarse_octave(k.octave)
+    return ext.compute(g, kps)
+
+
 def _norm(method: str) -> int:
     return cv2.NORM_L2 if method == "sift" else cv2.NORM_HAMMING
 
@@ -151,11 +182,15 @@ class ObjectModel:
     method : {"sift", "orb"}
     templates : list of Template
         Sorted by number of keypoints, most first.
+    coarse : bool
+        SIFT descriptors sampled one octave coarser than the keypoints (see
+        :func:`make_template`); False for ORB and for models saved before the option.
     """
 
     label: int
     method: str
     templates: list[Template] = field(default_factory=list)
+    coarse: bool = False
 
     @property
     def n_keypoints(self) -> int:
@@ -170,6 +205,7 @@ class ObjectModel:
             "method": self.method,
             "n": len(self.templates),
             "format": "curiosa-keypoints-1",
+            "coarse": bool(self.coarse),
         }
         for i, t in enumerate(self.templates):
             arrays[f"p{i}"] = t.points
@@ -205,7 +241,7 @@ class ObjectModel:
             )
             for i in range(meta["n"])
         ]
-        return cls(int(meta["label"]), meta["method"], temps)
+        return cls(int(meta["label"]), meta["method"], temps, bool(meta.get("coarse", False)))
 
 
 def _outline(mask: np.ndarray | None, w: int, h: int) -> np.ndarray:
@@ -225,6 +261,7 @@ def make_template(
     method: str = "sift",
     nfeatures: int = 300,
     upscale_below: int = 96,
+    coarse: bool = False,
 ) -> Template:
     """Keypoints of one fragment crop.
 
@@ -241,6 +278,11 @@ def make_template(
         Crops whose long side is shorter are enlarged (bilinear) to that size before
         extraction, since small fragments otherwise give few keypoints; points are mapped
         back to crop coordinates.
+    coarse : bool, default False
+        SIFT only: sample descriptors one octave coarser than the keypoints (about a
+        third less frame feature time, fewer detections; see :func:`_detect_compute`).
+        Frames must then be described the same way, which :class:`KeypointDetector`
+        does when all its models are coarse. Ignored for ORB.
     """
     g = _grey(crop)
     h, w = g.shape
@@ -257,7 +299,7 @@ def make_template(
         if m8 is not None:
             m8 = cv2.resize(m8, (g.shape[1], g.shape[0]), interpolation=cv2.INTER_NEAREST)
     ext = _make_extractor(method, nfeatures)
-    kps, desc = ext.detectAndCompute(g, m8)
+    kps, desc = _detect_compute(ext, g, m8, coarse and method == "sift")
     if desc is None or not kps:
         pts = np.zeros((0, 2), np.float32)
         desc = np.zeros(
@@ -279,6 +321,7 @@ def train_object(
     max_templates: int = 18,
     min_keypoints: int = 8,
     nfeatures: int = 300,
+    coarse: bool = False,
 ) -> ObjectModel:
     """Train the keypoint model of one object from its group's fragments.
 
@@ -297,6 +340,8 @@ def train_object(
         Fragments with fewer keypoints are not used.
     nfeatures : int
         Keypoints per template.
+    coarse : bool, default False
+        SIFT descriptors sampled one octave coarser (see :func:`make_template`).
 
     Returns
     -------
@@ -314,11 +359,11 @@ def train_object(
     idx = range(n) if n <= max_templates else np.linspace(0, n - 1, max_templates).round()
     temps = []
     for i in sorted({int(i) for i in idx}):
-        t = make_template(crops[i], masks[i], method, nfeatures)
+        t = make_template(crops[i], masks[i], method, nfeatures, coarse=coarse)
         if len(t) >= min_keypoints:
             temps.append(t)
     temps.sort(key=len, reverse=True)
-    return ObjectModel(int(label), method, temps)
+    return ObjectModel(int(label), method, temps, coarse=bool(coarse and method == "sift"))
 
 
 @dataclass
@@ -693,8 +738,11 @@ class KeypointDetector:
         if self.frame_scale != 1.0:
             interp = cv2.INTER_AREA if self.frame_scale < 1 else cv2.INTER_LINEAR
             g = cv2.resize(g, None, fx=self.frame_scale, fy=self.frame_scale, interpolation=interp)
+        # frames are described as the models are; models of both kinds (e.g. some loaded
+        # from an older memory) get the original sampling, which the old ones need
+        coarse = bool(self.models) and all(m.coarse for m in self.models.values())
         with self._lock:  # feature extractors are not guaranteed thread-safe
-            kps, desc = self._extractor.detectAndCompute(g, None)
+            kps, desc = _detect_compute(self._extractor, g, None, coarse)
         pts = np.array([k.pt for k in kps], np.float32).reshape(-1, 2) / self.frame_scale
         attrs = np.array([(k.angle, k.size / self.frame_scale) for k in kps], np.float32)
         return pts, desc, attrs.reshape(-1, 2)
@@ -860,19 +908,23 @@ class KeypointDetector:
                 tid, self._idx_pts[idx[rows, cols], 2:], fpts[rows, 2:], len(self._tlist)
             )
             rows, cols, tid = rows[keep], cols[keep], tid[keep]
+        # only templates with enough matches become candidates: slicing out the others
+        # (hundreds per frame with many objects) cost more than the matching itself
+        counts = np.bincount(tid, minlength=len(self._tlist))
+        enough = counts[tid] >= self.min_matches
+        rows, cols, tid = rows[enough], cols[enough], tid[enough]
+        if not len(tid):
+            return []
         order = np.argsort(tid, kind="stable")
         rows, cols, tid = rows[order], cols[order], tid[order]
-        bounds = np.flatnonzero(np.diff(tid)) + 1
+        src_all = self._idx_pts[idx[rows, cols]]
+        dst_all = fpts[rows]
+        starts = np.r_[0, np.flatnonzero(np.diff(tid)) + 1, len(tid)]
         out = []
-        for r_, c_, t_ in zip(
-            np.split(rows, bounds), np.split(cols, bounds), np.split(tid, bounds), strict=True
-        ):
-            if len(r_) < self.min_matches:
-                continue
-            label, rank = self._tlist[int(t_[0])]
-            src = self._idx_pts[idx[r_, c_]]
-            dst = fpts[r_]
-            out.append((len(r_), label, rank, src, dst, int(votes[t_[0]])))
+        for a, b in zip(starts[:-1].tolist(), starts[1:].tolist(), strict=True):
+            t_ = int(tid[a])
+            label, rank = self._tlist[t_]
+            out.append((b - a, label, rank, src_all[a:b], dst_all[a:b], int(votes[t_])))
         out.sort(key=lambda c: -c[0])
         return out
 
