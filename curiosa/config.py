@@ -110,6 +110,11 @@ class PerceptionConfig:
     border_cut : float
         A segment with more than this fraction of its pixels in the image's border
         frame (5 % of the short side) is background; 1 = off.
+    split : float
+        0 = off; > 1: a connected component of kept segments is split into the objects
+        it joins: its segment threshold is raised from its least salient segment in
+        steps of this factor, and where two or more parts larger than ``min_area`` stand
+        apart, its pixels are shared out to the nearest part (each part split in turn).
     """
 
     bins: int = 8
@@ -136,6 +141,7 @@ class PerceptionConfig:
     t_var: float = 0.0
     min_area: float = 0.01
     border_cut: float = 0.2
+    split: float = 0.0
 
     def __post_init__(self) -> None:
         checks = {
@@ -162,6 +168,7 @@ class PerceptionConfig:
             "barrier_grid": self.barrier_grid >= 3,
             "enhance": self.enhance >= 0,
             "border_cut": 0.0 < self.border_cut <= 1.0,
+            "split": self.split == 0.0 or self.split > 1.0,
         }
         bad = [k for k, ok in checks.items() if not ok]
         if bad:
@@ -207,10 +214,18 @@ ROBOT = replace(
     grey_chroma=0.0,
 )
 #: ``robot`` with the boundary-connectivity factor and the contrast enhancement of
-#: ``default`` and t_S = 1.2 (issue 4): on composited COIL-100 learning scenes of seeds 11
-#: and 13 (not the bench's seed 0) it extracts the presented object (IoU >= 0.5) in
-#: 65 % / 51 % of the images against 58 % / 44 % for ``robot``.
-ROBOT_MBD = replace(ROBOT, barrier=1.5, enhance=20.0, t_s=1.2)
+#: ``default``, and components that join several objects split (``split``, issue 4). Its
+#: map separates objects well enough for the split to pay off, and with the split a lower
+#: threshold (t_S = 1.0) no longer merges neighbours. On the learning scenes of seeds 11,
+#: 13, 21 (not the bench's seed 0) it extracts the presented object (IoU >= 0.5) in
+#: 58.3 / 61.4 / 66.7 % of the images, against 51.7 / 50.6 / 57.5 % without the split
+#: (t_S = 1.2) and 41.4 / 47.5 / 49.7 % for ``robot``; fragments in the right group
+#: 89.5 / 93.7 / 93.8 % against 91.4 / 93.4 / 97.6 % and 91.3 / 94.2 / 94.4 %. On the flat
+#: ``robot`` map the split gains only ~1 point of extraction (and ~0.5 of right group
+#: lost), so ``robot`` does not split. These figures were measured with the grey-aware
+#: segmentation of ``default`` (``grey_chroma = 8``), which ``robot-mbd`` keeps; on the
+#: bench's seed 0 (``curiosa bench objects``) it is the configuration the bench uses.
+ROBOT_MBD = replace(ROBOT, barrier=1.5, enhance=20.0, t_s=1.0, split=1.15, grey_chroma=8.0)
 CONFIGS: dict[str, PerceptionConfig] = {
     "thesis": THESIS, "default": DEFAULT, "robot": ROBOT, "robot-mbd": ROBOT_MBD,
 }

@@ -4,6 +4,12 @@ The image is segmented; every segment whose saliency is high enough (and, in the
 thesis configuration, varied enough) is kept; the kept segments' connected components
 larger than ``min_area`` of the image are the salient objects, several per image when
 several stand out. Each object becomes a :class:`Fragment`.
+
+With ``split`` > 0 (the ``robot`` presets), a component is first cut into the objects it
+joins when a higher threshold on its segments' saliency makes it fall apart into several
+large parts (:func:`_split`): in cluttered views a salient object often touches another
+one or a salient stretch of background, and the adaptive threshold then returns them as
+one fragment.
 """
 
 from __future__ import annotations
@@ -165,34 +171,92 @@ def _border_fraction(labels: np.ndarray, nlab: int) -> np.ndarray:
     return edge / np.maximum(total, 1.0)
 
 
+def _components(mask: np.ndarray, min_px: float) -> tuple[np.ndarray, np.ndarray, list[int]]:
+    """8-connected components of ``mask``, their stats, and the ids of those larger than
+    ``min_px``."""
+    n, comp, stats, _ = cv2.connectedComponentsWithStats(mask.view(np.uint8), connectivity=8)
+    return comp, stats, [k for k in range(1, n) if stats[k, cv2.CC_STAT_AREA] > min_px]
+
+
+def _split(m: np.ndarray, lab: np.ndarray, seg_mean: np.ndarray, step: float,
+           min_px: float) -> list[np.ndarray]:
+    """Split one component (``m``, bool, over the label crop ``lab``) into the objects it
+    joins.
+
+    The threshold on the segments' mean saliency is raised from the component's least
+    salient segment in steps of ``step``; at the first level where two or more parts
+    larger than ``min_px`` stand apart, the component is cut: every pixel of it goes to
+    the nearest part (so the less salient rims and bridges are shared out, not dropped)
+    and each part is split in turn. A component that never falls apart is one object.
+    """
+    out, stack = [], [m]
+    while stack:
+        m = stack.pop()
+        means = seg_mean[lab]
+        vals = np.unique(means[m])
+        t, top = max(float(vals[0]), 1e-3), float(vals[-1])
+        parts: list[int] = []
+        comp = None
+        seen = -np.inf  # the last level whose parts were counted
+        while t * step < top:
+            t *= step
+            if not ((vals > seen) & (vals <= t)).any():
+                continue  # no segment dropped out since `seen`: the parts are unchanged
+            seen = t
+            comp, _, parts = _components(m & (means > t), min_px)
+            if len(parts) != 1:
+                break
+        if len(parts) < 2:
+            out.append(m)
+            continue
+        seeds = np.zeros(m.shape, np.int32)
+        for r, k in enumerate(parts, 1):
+            seeds[comp == k] = r
+        free = (seeds == 0).view(np.uint8)
+        # nearest seed pixel of every pixel; its seed id is the part the pixel joins
+        _, near = cv2.distanceTransformWithLabels(free, cv2.DIST_L2, 5,
+                                                  labelType=cv2.DIST_LABEL_PIXEL)
+        ids = np.zeros(int(near.max()) + 1, np.int32)
+        ids[near[free == 0]] = seeds[free == 0]
+        grown = np.where(m, ids[near], 0)
+        stack.extend(grown == r for r in range(1, len(parts) + 1))
+    return out
+
+
 def _fragments_from_selection(image, labels, sal, keep, cfg) -> tuple[list[Fragment], np.ndarray]:
     selected = keep[labels]
     h, w = labels.shape
     if not selected.any():
         return [], selected
-    n, comp, stats, _ = cv2.connectedComponentsWithStats(selected.view(np.uint8), connectivity=8)
     min_px = max(1.0, cfg.min_area * h * w)
+    comp, stats, big = _components(selected, min_px)
+    seg_mean = None
+    if cfg.split > 0:
+        _, seg_mean, _ = _segment_stats(labels, sal, int(labels.max()) + 1)
     frags: list[Fragment] = []
-    for k in range(1, n):
-        area = int(stats[k, cv2.CC_STAT_AREA])
-        if area <= min_px:
-            continue
-        x, y = int(stats[k, cv2.CC_STAT_LEFT]), int(stats[k, cv2.CC_STAT_TOP])
+    for k in big:
+        x0, y0 = int(stats[k, cv2.CC_STAT_LEFT]), int(stats[k, cv2.CC_STAT_TOP])
         bw, bh = int(stats[k, cv2.CC_STAT_WIDTH]), int(stats[k, cv2.CC_STAT_HEIGHT])
-        sub = comp[y : y + bh, x : x + bw] == k
-        mask = np.zeros((h, w), bool)
-        mask[y : y + bh, x : x + bw] = sub
-        segs = np.unique(labels[y : y + bh, x : x + bw][sub]).tolist()
-        frags.append(
-            Fragment(
-                mask=mask,
-                bbox=(x, y, bw, bh),
-                area=area,
-                mean_saliency=float(sal[y : y + bh, x : x + bw][sub].mean()),
-                segments=segs,
-                image=image,
+        sub = comp[y0 : y0 + bh, x0 : x0 + bw] == k
+        lab = labels[y0 : y0 + bh, x0 : x0 + bw]
+        pieces = [sub] if seg_mean is None else _split(sub, lab, seg_mean, cfg.split, min_px)
+        for piece in pieces:
+            py, px = np.nonzero(piece)
+            y, x = y0 + int(py.min()), x0 + int(px.min())
+            ph, pw = int(py.max() - py.min()) + 1, int(px.max() - px.min()) + 1
+            mask = np.zeros((h, w), bool)
+            mask[y0 + py, x0 + px] = True
+            crop = mask[y : y + ph, x : x + pw]
+            frags.append(
+                Fragment(
+                    mask=mask,
+                    bbox=(x, y, pw, ph),
+                    area=int(py.size),
+                    mean_saliency=float(sal[y : y + ph, x : x + pw][crop].mean()),
+                    segments=np.unique(labels[y : y + ph, x : x + pw][crop]).tolist(),
+                    image=image,
+                )
             )
-        )
     frags.sort(key=lambda f: f.mean_saliency * f.area, reverse=True)
     return frags, selected
 

@@ -77,7 +77,7 @@ class ObjectLearner:
         Templates per object (fragments chosen evenly along the group).
     p : float or None, default 0.4
         Attention scale passed to :func:`curiosa.extract_objects`.
-    config : str, default "robot"
+    config : str, default "robot-mbd"
         Perception configuration.
     budget_ms : float or None, default 33
         Per-frame time budget of the direct detection.
@@ -88,7 +88,7 @@ class ObjectLearner:
 
     def __init__(self, memory: Memory, min_members: int = 5, method: str = "sift",
                  retrain_growth: float = 1.5, max_templates: int = 18, p: float | None = 0.4,
-                 config: str = "robot", budget_ms: float | None = 33.0,
+                 config: str = "robot-mbd", budget_ms: float | None = 33.0,
                  cascade: bool = False, threads: int = 2) -> None:
         if min_members < 1:
             raise ParameterError(f"min_members must be >= 1, got {min_members!r}")

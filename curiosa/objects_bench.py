@@ -367,7 +367,7 @@ def _gallery(path: Path, grouper, labels, det_pair, tests, n_groups=8, per_group
 
 
 def run_objects_bench(coil, backgrounds, n_objects: int = 20, n_scale: int = 50,
-                      seed: int = 0, config: str = "robot", p: float = 0.4,
+                      seed: int = 0, config: str = "robot-mbd", p: float = 0.4,
                       out="bench/results", min_members: int = 5, n_negatives: int = 100,
                       methods=("sift", "orb"), progress: bool = True) -> dict:
     """Run the whole benchmark; write ``objects.md``, ``objects.json`` and

@@ -61,8 +61,10 @@ def learn_objects_command(
                                              "fragments.")] = 5,
     method: Annotated[str, typer.Option(help="Keypoints: 'sift' or 'orb' (fast).")] = "sift",
     p: Annotated[float, typer.Option("--p", help="Visual attention scale.")] = 0.4,
-    config: Annotated[str, typer.Option(help="Perception parameters: 'robot' (objects "
-                                        "anywhere in view), 'default' or 'thesis'.")] = "robot",
+    config: Annotated[str, typer.Option(help="Perception parameters: 'robot-mbd' (objects "
+                                        "anywhere in view; 'robot' without the "
+                                        "boundary-connectivity factor and the split), "
+                                        "'default' or 'thesis'.")] = "robot-mbd",
     every: Annotated[int, typer.Option(help="Video/camera: use every k-th frame.")] = 1,
     max_frames: Annotated[int | None, typer.Option(help="Stop after this many new "
                                                    "frames.")] = None,
@@ -167,8 +169,8 @@ def bench_objects_command(
     scale_objects: Annotated[int, typer.Option(help="Objects learned for the 33 ms "
                                                "frame-budget test.")] = 50,
     seed: Annotated[int, typer.Option(help="Random seed (scenes, objects, backgrounds).")] = 0,
-    config: Annotated[str, typer.Option(help="Perception parameters (robot, default, "
-                                        "thesis).")] = "robot",
+    config: Annotated[str, typer.Option(help="Perception parameters (robot-mbd, robot, "
+                                        "default, thesis).")] = "robot-mbd",
     p: Annotated[float, typer.Option("--p", help="Visual attention scale.")] = 0.4,
     out: Annotated[Path, typer.Option(help="Results folder.")] = Path("bench/results"),
     quick: Annotated[bool, typer.Option(help="Small run (5 objects) to check the "
