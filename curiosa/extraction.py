@@ -190,9 +190,9 @@ def _split(m: np.ndarray, lab: np.ndarray, seg_mean: np.ndarray, step: float,
     and each part is split in turn. A component that never falls apart is one object.
     """
     out, stack = [], [m]
+    means = seg_mean[lab]  # every piece is a part of the same crop
     while stack:
         m = stack.pop()
-        means = seg_mean[lab]
         vals = np.unique(means[m])
         t, top = max(float(vals[0]), 1e-3), float(vals[-1])
         parts: list[int] = []

@@ -49,6 +49,25 @@ def _learner(config: str = "default", **kw) -> Callable[[int], WordLearner]:
     return lambda seed=0: WordLearner(config, seed=seed, **kw)
 
 
+
+def _colour_variants(variants: dict, default_row: dict, folds: int, repeats: int, log,
+                     label: str, width: int) -> dict:
+    """Exact-set accuracy (colour words, cross-validation) of WordLearner variants.
+
+    ``variants`` maps a row name to ``(data, WordLearner keyword arguments)``; the row
+    whose name ends with "(default)" is the main table's ``default_row``, not re-run.
+    """
+    out = {}
+    for name, (d, kw) in variants.items():
+        if name.endswith("(default)"):
+            r = default_row
+        else:
+            r = cross_validate(lambda kw=kw: WordLearner(seed=0, **kw), d, "colour", folds,
+                               repeats)
+            log(f"{label}: {name:{width}s} {100 * r['exact']:.1f} %")
+        out[name] = {"exact": r["exact"], "exact_sd": r["exact_sd"]}
+    return out
+
 def run(
     out: str | Path,
     *,
@@ -141,17 +160,10 @@ def run(
             "shading-normalised, majority of views": (data, dict(views="majority")),
             "shading-normalised, learned fraction of views": (data, dict(views="learned")),
         }
-        abl = {}
-        for name, (d, kw) in ablation.items():
-            if name.endswith("(default)"):
-                r = cv["colour"]["learner (default)"]
-                abl[name] = {"exact": r["exact"], "exact_sd": r["exact_sd"]}
-                continue
-            r = cross_validate(lambda kw=kw: WordLearner(seed=0, **kw), d, "colour", folds,
-                               repeats)
-            abl[name] = {"exact": r["exact"], "exact_sd": r["exact_sd"]}
-            log(f"features: {name:50s} {100 * r['exact']:.1f} %")
-        res["ablation"] = abl
+        default_row = cv["colour"]["learner (default)"]
+        res["ablation"] = _colour_variants(
+            ablation, default_row, folds, repeats, log, "features", 50
+        )
         # How the GA scores a belief (issue 5: the evolved beliefs overfit the training
         # tags): the default row is the main table's; GA seeds 1 and 2 show the spread.
         scoring = {
@@ -163,16 +175,10 @@ def run(
             "default + consistency term (λ = 0.25)": dict(consistency=0.25),
             "default + description by elimination": dict(explain_away=True),
         }
-        sco = {}
-        for name, kw in scoring.items():
-            if name.endswith("(default)"):
-                r = cv["colour"]["learner (default)"]
-                sco[name] = {"exact": r["exact"], "exact_sd": r["exact_sd"]}
-                continue
-            r = cross_validate(lambda kw=kw: WordLearner(seed=0, **kw), data, "colour", folds,
-                               repeats)
-            sco[name] = {"exact": r["exact"], "exact_sd": r["exact_sd"]}
-            log(f"scoring: {name:60s} {100 * r['exact']:.1f} %")
+        sco = _colour_variants(
+            {name: (data, kw) for name, kw in scoring.items()},
+            default_row, folds, repeats, log, "scoring", 60,
+        )
         if not quick:
             for s in (1, 2):
                 for name, kw in (("thesis fitness", dict(score="train", log_margin=False)),
