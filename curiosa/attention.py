@@ -340,7 +340,7 @@ def tabulate_f(
     features : (4,) float32 ndarray
         The image's :func:`attention_features`.
     """
-    from .extraction import _fragments_from_selection, select_segments
+    from .extraction import fragments_from_map
     from .metrics import thesis_prf
     from .saliency import saliency_from_channels
     from .segmentation import segment_channels
@@ -353,8 +353,7 @@ def tabulate_f(
     out = np.zeros(len(grid))
     for i, p in enumerate(grid):
         sal, _, _ = saliency_from_channels(theta, phi, lum, sat, float(p), cfg)
-        keep = select_segments(labels, sal, cfg)
-        frags, _ = _fragments_from_selection(img, labels, sal, keep, cfg)
+        frags, _ = fragments_from_map(img, labels, sal, cfg)
         pred = np.zeros(gt.shape, bool)
         for f in frags:
             pred |= f.mask

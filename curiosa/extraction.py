@@ -123,52 +123,126 @@ class Extraction:
 
 
 @numba.njit(cache=True, nogil=True)
-def _segment_stats(labels, sal, nlab):
+def _segment_stats(labels, sal, nlab, band=0):
+    """Per segment label: pixel count, mean and variance of ``sal``, and the number of its
+    pixels inside the image's border frame of ``band`` pixels (one pass)."""
     cnt = np.zeros(nlab, np.float64)
     s1 = np.zeros(nlab, np.float64)
     s2 = np.zeros(nlab, np.float64)
+    edge = np.zeros(nlab, np.float64)
     h, w = labels.shape
     for y in range(h):
+        row_in_band = y < band or y >= h - band
         for x in range(w):
             k = labels[y, x]
             v = sal[y, x]
             cnt[k] += 1.0
             s1[k] += v
             s2[k] += v * v
+            if row_in_band or x < band or x >= w - band:
+                edge[k] += 1.0
     mean = s1 / np.maximum(cnt, 1.0)
     var = s2 / np.maximum(cnt, 1.0) - mean * mean
-    return cnt, mean, np.maximum(var, 0.0)
+    return cnt, mean, np.maximum(var, 0.0), edge
 
 
 def select_segments(labels: np.ndarray, sal: np.ndarray, cfg: PerceptionConfig) -> np.ndarray:
     """Eq. 11: boolean per segment label, True where the segment is salient."""
+    from .saliency import border_band
+
     nlab = int(labels.max()) + 1
-    _, mean, var = _segment_stats(labels, sal, nlab)
+    cnt, mean, var, edge = _segment_stats(labels, sal, nlab, border_band(labels.shape))
     if cfg.threshold == "absolute":
         keep = mean > cfg.t_s
     else:
-        keep = mean > cfg.t_s * float(sal.mean())
+        # the image mean from the per-segment sums (same value as sal.mean(), one pass less)
+        keep = mean > cfg.t_s * float((mean * cnt).sum() / max(cnt.sum(), 1.0))
     if cfg.t_var > 0:
         keep &= var * (255.0**2) > cfg.t_var
     if cfg.border_cut < 1.0:
-        keep &= _border_fraction(labels, nlab) <= cfg.border_cut
+        keep &= edge / np.maximum(cnt, 1.0) <= cfg.border_cut
     return keep
 
 
-def _border_fraction(labels: np.ndarray, nlab: int) -> np.ndarray:
-    """Fraction of each segment's pixels inside the image's border frame."""
-    from .saliency import border_band
+@numba.njit(cache=True, nogil=True)
+def _find_root(parent, i):
+    while parent[i] != i:
+        parent[i] = parent[parent[i]]
+        i = parent[i]
+    return i
 
+
+@numba.njit(cache=True, nogil=True)
+def _selection_components(labels, keep, sal):
+    """8-connected components of the kept segments, computed on the segment graph.
+
+    A segment is connected, so two kept segments lie in one component exactly when a
+    chain of 8-adjacent kept segments joins them: a union–find over labels replaces the
+    pixel labelling. Returns the component image (int32, 0 outside the selection,
+    components numbered from 1 in raster order of their first pixel, like OpenCV), each
+    label's component, and per component its area, saliency sum and bounding box
+    ``(x0, y0, x1, y1)``, inclusive.
+    """
     h, w = labels.shape
-    b = border_band((h, w))
-    total = np.bincount(labels.ravel(), minlength=nlab).astype(np.float64)
-    edge = (
-        np.bincount(labels[:b].ravel(), minlength=nlab)
-        + np.bincount(labels[h - b :].ravel(), minlength=nlab)
-        + np.bincount(labels[b : h - b, :b].ravel(), minlength=nlab)
-        + np.bincount(labels[b : h - b, w - b :].ravel(), minlength=nlab)
-    )
-    return edge / np.maximum(total, 1.0)
+    nlab = keep.size
+    parent = np.arange(nlab)
+    for y in range(h):
+        for x in range(w):
+            a = labels[y, x]
+            if not keep[a]:
+                continue
+            # the 4 neighbours not yet visited (right, and the three below) cover
+            # every 8-adjacency once
+            if x + 1 < w:
+                b = labels[y, x + 1]
+                if b != a and keep[b]:
+                    ra, rb = _find_root(parent, a), _find_root(parent, b)
+                    if ra != rb:
+                        parent[max(ra, rb)] = min(ra, rb)
+            if y + 1 < h:
+                for dx in range(-1, 2):
+                    xx = x + dx
+                    if 0 <= xx < w:
+                        b = labels[y + 1, xx]
+                        if b != a and keep[b]:
+                            ra, rb = _find_root(parent, a), _find_root(parent, b)
+                            if ra != rb:
+                                parent[max(ra, rb)] = min(ra, rb)
+    comp_of = np.zeros(nlab, np.int32)
+    root_id = np.zeros(nlab, np.int32)
+    n = 0
+    area = np.zeros(nlab + 1, np.int64)
+    ssum = np.zeros(nlab + 1, np.float64)
+    box = np.empty((nlab + 1, 4), np.int64)
+    comp = np.zeros((h, w), np.int32)
+    for y in range(h):
+        for x in range(w):
+            a = labels[y, x]
+            if not keep[a]:
+                continue
+            c = comp_of[a]
+            if c == 0:
+                r = _find_root(parent, a)
+                c = root_id[r]
+                if c == 0:
+                    n += 1
+                    c = n
+                    root_id[r] = c
+                    box[c, 0] = x
+                    box[c, 1] = y
+                    box[c, 2] = x
+                    box[c, 3] = y
+                comp_of[a] = c
+            comp[y, x] = c
+            area[c] += 1
+            ssum[c] += sal[y, x]
+            if x < box[c, 0]:
+                box[c, 0] = x
+            if x > box[c, 2]:
+                box[c, 2] = x
+            if y > box[c, 3]:
+                box[c, 3] = y
+    return comp, comp_of, area[: n + 1], ssum[: n + 1], box[: n + 1]
 
 
 def _components(mask: np.ndarray, min_px: float) -> tuple[np.ndarray, np.ndarray, list[int]]:
@@ -224,22 +298,38 @@ def _split(m: np.ndarray, lab: np.ndarray, seg_mean: np.ndarray, step: float,
 
 
 def _fragments_from_selection(image, labels, sal, keep, cfg) -> tuple[list[Fragment], np.ndarray]:
-    selected = keep[labels]
+    """The fragments made of the kept segments (``keep``, bool per label) and the union of
+    those segments, (H, W) bool."""
     h, w = labels.shape
-    if not selected.any():
-        return [], selected
+    if not keep.any():
+        return [], np.zeros((h, w), bool)
+    comp, comp_of, area, ssum, box = _selection_components(labels, keep, sal)
     min_px = max(1.0, cfg.min_area * h * w)
-    comp, stats, big = _components(selected, min_px)
     seg_mean = None
     if cfg.split > 0:
-        _, seg_mean, _ = _segment_stats(labels, sal, int(labels.max()) + 1)
+        _, seg_mean, _, _ = _segment_stats(labels, sal, keep.size)
     frags: list[Fragment] = []
-    for k in big:
-        x0, y0 = int(stats[k, cv2.CC_STAT_LEFT]), int(stats[k, cv2.CC_STAT_TOP])
-        bw, bh = int(stats[k, cv2.CC_STAT_WIDTH]), int(stats[k, cv2.CC_STAT_HEIGHT])
-        sub = comp[y0 : y0 + bh, x0 : x0 + bw] == k
-        lab = labels[y0 : y0 + bh, x0 : x0 + bw]
-        pieces = [sub] if seg_mean is None else _split(sub, lab, seg_mean, cfg.split, min_px)
+    for k in range(1, area.size):
+        if area[k] <= min_px:
+            continue
+        x0, y0, x1, y1 = (int(v) for v in box[k])
+        pieces = None
+        if seg_mean is not None:
+            sub = comp[y0 : y1 + 1, x0 : x1 + 1] == k
+            pieces = _split(sub, labels[y0 : y1 + 1, x0 : x1 + 1], seg_mean, cfg.split, min_px)
+        if pieces is None or len(pieces) == 1:
+            # the component is one object: everything is known from the component pass
+            frags.append(
+                Fragment(
+                    mask=comp == k,
+                    bbox=(x0, y0, x1 - x0 + 1, y1 - y0 + 1),
+                    area=int(area[k]),
+                    mean_saliency=float(ssum[k] / area[k]),
+                    segments=np.flatnonzero(comp_of == k).tolist(),
+                    image=image,
+                )
+            )
+            continue
         for piece in pieces:
             py, px = np.nonzero(piece)
             y, x = y0 + int(py.min()), x0 + int(px.min())
@@ -258,7 +348,33 @@ def _fragments_from_selection(image, labels, sal, keep, cfg) -> tuple[list[Fragm
                 )
             )
     frags.sort(key=lambda f: f.mean_saliency * f.area, reverse=True)
-    return frags, selected
+    return frags, comp > 0
+
+
+def fragments_from_map(
+    image: np.ndarray, labels: np.ndarray, sal: np.ndarray, cfg: PerceptionConfig
+) -> tuple[list[Fragment], np.ndarray]:
+    """Eq. 11 and the component step: the fragments of an image given its segmentation
+    and saliency map.
+
+    Parameters
+    ----------
+    image : (H, W, 3) uint8 ndarray
+        The source image (attached to the fragments).
+    labels : (H, W) int32 ndarray
+        Segmentation, labels 0..n-1.
+    sal : (H, W) float32 ndarray in [0, 1]
+        Saliency map.
+    cfg : PerceptionConfig
+
+    Returns
+    -------
+    fragments : list of Fragment
+        Most salient first (mean saliency times area).
+    selected : (H, W) bool ndarray
+        Union of the kept segments (before the area filter).
+    """
+    return _fragments_from_selection(image, labels, sal, select_segments(labels, sal, cfg), cfg)
 
 
 def extract(
@@ -285,8 +401,7 @@ def extract(
     if min(img.shape[:2]) <= MIN_SIDE or float(sal.max()) < _NOTHING_STANDS_OUT:
         # Too small to hold an object of 1 % area with surround, or nothing stands out.
         return Extraction([], sal, labels, np.zeros(labels.shape, bool), m, d, p)
-    keep = select_segments(labels, sal, cfg)
-    frags, selected = _fragments_from_selection(img, labels, sal, keep, cfg)
+    frags, selected = fragments_from_map(img, labels, sal, cfg)
     return Extraction(frags, sal, labels, selected, m, d, p)
 
 

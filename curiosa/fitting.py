@@ -72,7 +72,7 @@ def score_configs(
     """Worker task: thesis F of one image under each configuration (dicts of fields)."""
     from .color import sirgb_and_saturation
     from .datasets import load_pair
-    from .extraction import _fragments_from_selection, select_segments
+    from .extraction import fragments_from_map
     from .metrics import thesis_prf
     from .saliency import saliency_from_channels
     from .segmentation import segment_channels
@@ -93,8 +93,7 @@ def score_configs(
         if sal_key not in sal_cache:
             sal_cache[sal_key] = saliency_from_channels(theta, phi, lum, sat, p, cfg)[0]
         sal = sal_cache[sal_key]
-        keep = select_segments(labels, sal, cfg)
-        frags, _ = _fragments_from_selection(image, labels, sal, keep, cfg)
+        frags, _ = fragments_from_map(image, labels, sal, cfg)
         pred = np.zeros(mask.shape, bool)
         for f in frags:
             pred |= f.mask

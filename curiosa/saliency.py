@@ -57,13 +57,18 @@ def _reference_colour(theta, phi, lum, band):
 def _global_kernel(theta, phi, lum, sat, band, out):
     h, w = lum.shape
     mt, mp, ml = _reference_colour(theta, phi, lum, band)
+    # The saturation of an 8-bit RGB pixel takes the 256 values k / 255: its sigmoid is
+    # looked up (the same float32 value the colour conversion computes), not evaluated.
+    weight = np.empty(256, np.float64)
+    for k in range(256):
+        weight[k] = _sigmoid(10.0 * (np.float32(k) * np.float32(1.0 / 255.0) - 0.5))
     for y in range(h):
         for x in range(w):
             dt = mt - theta[y, x]
             dp = mp - phi[y, x]
             m_chroma = math.sqrt(dt * dt + dp * dp)
             m_int = abs(ml - lum[y, x])
-            s = _sigmoid(10.0 * (sat[y, x] - 0.5))
+            s = weight[min(int(sat[y, x] * 255.0 + 0.5), 255)]
             out[y, x] = s * m_chroma + (1.0 - s) * m_int
 
 
@@ -73,52 +78,70 @@ def _block_histograms(theta, phi, lum, sat, bins, s):
     h, w = lum.shape
     nby = (h + s - 1) // s
     nbx = (w + s - 1) // s
+    nb3 = 3 * bins
     hist = np.zeros((nby, nbx, 3, bins), np.int32)
+    flat = hist.reshape(nby * nbx * nb3)
     ssat = np.zeros((nby, nbx), np.float64)
     cnt = np.zeros((nby, nbx), np.int32)
-    scale = bins / 256.0
+    scale = np.float32(bins / 256.0)
+    top = np.float32(bins - 1)
+    code = np.empty((3, w), np.int32)
     for y in range(h):
         by = y // s
+        # The row's bin indices first: this loop vectorises, the scatter below cannot.
         for x in range(w):
-            bx = x // s
-            hist[by, bx, 0, min(int(lum[y, x] * scale), bins - 1)] += 1
-            hist[by, bx, 1, min(int(phi[y, x] * scale), bins - 1)] += 1
-            hist[by, bx, 2, min(int(theta[y, x] * scale), bins - 1)] += 1
-            ssat[by, bx] += sat[y, x]
-            cnt[by, bx] += 1
+            code[0, x] = np.int32(min(lum[y, x] * scale, top))
+            code[1, x] = np.int32(min(phi[y, x] * scale, top)) + bins
+            code[2, x] = np.int32(min(theta[y, x] * scale, top)) + 2 * bins
+        for bx in range(nbx):
+            base = (by * nbx + bx) * nb3
+            x0 = bx * s
+            x1 = min(x0 + s, w)
+            acc = 0.0
+            for x in range(x0, x1):
+                flat[base + code[0, x]] += 1
+                flat[base + code[1, x]] += 1
+                flat[base + code[2, x]] += 1
+                acc += sat[y, x]
+            ssat[by, bx] += acc
+            cnt[by, bx] += x1 - x0
     return hist, ssat, cnt
 
 
 @numba.njit(cache=True, nogil=True)
-def _center_surround_blocks(hist, ssat, cnt, rc, rq, printed_eq5, ey0, ey1, ex0, ex1):
+def _center_surround_blocks(hist, ssat, cnt, rc, rq, printed_eq5, iy, ix, ey0, ey1, ex0, ex1):
     """Centre–surround histogram contrast over a grid of blocks.
 
     An integral histogram over the blocks lets a window of (2 rc + 1) blocks be summed
-    with four look-ups per bin whatever its size (Porikli 2005). D is returned for the
-    blocks [ey0, ey1) x [ex0, ex1), float32 in [0, 2].
+    with four look-ups per bin whatever its size (Porikli 2005). The grid it is built
+    on is ``hist[iy][:, ix]`` (``iy``, ``ix`` index arrays: the identity, or a mirror
+    beyond the border), read in place. D is returned for the blocks [ey0, ey1) x
+    [ex0, ex1) of that grid, float32 in [0, 2].
     """
-    nby, nbx, _, bins = hist.shape
-    ih = np.zeros((nby + 1, nbx + 1, 3, bins), np.int32)
+    bins = hist.shape[3]
+    nb3 = 3 * bins
+    nby, nbx = iy.size, ix.size
+    flat = hist.reshape(hist.shape[0], hist.shape[1], nb3)
+    ih = np.zeros((nby + 1, nbx + 1, nb3), np.int32)
     isat = np.zeros((nby + 1, nbx + 1), np.float64)
     icnt = np.zeros((nby + 1, nbx + 1), np.int32)
+    row = np.empty(nb3, np.int32)
     for by in range(1, nby + 1):
+        sy = iy[by - 1]
+        rsat = 0.0
+        rcnt = 0
+        row[:] = 0
         for bx in range(1, nbx + 1):
-            isat[by, bx] = (
-                ssat[by - 1, bx - 1] + isat[by - 1, bx] + isat[by, bx - 1] - isat[by - 1, bx - 1]
-            )
-            icnt[by, bx] = (
-                cnt[by - 1, bx - 1] + icnt[by - 1, bx] + icnt[by, bx - 1] - icnt[by - 1, bx - 1]
-            )
-            for ch in range(3):
-                for i in range(bins):
-                    ih[by, bx, ch, i] = (
-                        hist[by - 1, bx - 1, ch, i]
-                        + ih[by - 1, bx, ch, i]
-                        + ih[by, bx - 1, ch, i]
-                        - ih[by - 1, bx - 1, ch, i]
-                    )
+            sx = ix[bx - 1]
+            rsat += ssat[sy, sx]
+            rcnt += cnt[sy, sx]
+            isat[by, bx] = isat[by - 1, bx] + rsat
+            icnt[by, bx] = icnt[by - 1, bx] + rcnt
+            for k in range(nb3):
+                row[k] += flat[sy, sx, k]
+                ih[by, bx, k] = ih[by - 1, bx, k] + row[k]
     out = np.empty((ey1 - ey0, ex1 - ex0), np.float32)
-    d = np.empty(3, np.float64)
+    diff = np.empty(nb3, np.float64)
     for by in range(ey0, ey1):
         cy0 = max(by - rc, 0)
         cy1 = min(by + rc + 1, nby)
@@ -137,30 +160,28 @@ def _center_surround_blocks(hist, ssat, cnt, rc, rq, printed_eq5, ey0, ey1, ex0,
                 continue
             inv_c = 1.0 / nc
             inv_r = 1.0 / nr
-            for ch in range(3):
-                acc = 0.0
-                for i in range(bins):
-                    hc = (
-                        ih[cy1, cx1, ch, i]
-                        - ih[cy0, cx1, ch, i]
-                        - ih[cy1, cx0, ch, i]
-                        + ih[cy0, cx0, ch, i]
-                    )
-                    hq = (
-                        ih[qy1, qx1, ch, i]
-                        - ih[qy0, qx1, ch, i]
-                        - ih[qy1, qx0, ch, i]
-                        + ih[qy0, qx0, ch, i]
-                    )
-                    acc += abs(hc * inv_c - (hq - hc) * inv_r)
-                d[ch] = acc
+            c11, c01, c10, c00 = ih[cy1, cx1], ih[cy0, cx1], ih[cy1, cx0], ih[cy0, cx0]
+            q11, q01, q10, q00 = ih[qy1, qx1], ih[qy0, qx1], ih[qy1, qx0], ih[qy0, qx0]
+            # all 3 x bins differences in one contiguous loop (it vectorises), then the
+            # per-channel sums
+            for k in range(nb3):
+                hc = c11[k] - c01[k] - c10[k] + c00[k]
+                hq = q11[k] - q01[k] - q10[k] + q00[k]
+                diff[k] = abs(hc * inv_c - (hq - hc) * inv_r)
+            d0 = 0.0
+            d1 = 0.0
+            d2 = 0.0
+            for i in range(bins):
+                d0 += diff[i]
+                d1 += diff[bins + i]
+                d2 += diff[2 * bins + i]
             msat = (isat[cy1, cx1] - isat[cy0, cx1] - isat[cy1, cx0] + isat[cy0, cx0]) * inv_c
             sg = _sigmoid(10.0 * (msat - 0.5))
-            chroma = max(d[1], d[2])
+            chroma = max(d1, d2)
             if printed_eq5:
-                out[by - ey0, bx - ex0] = sg * d[0] + (1.0 - sg) * chroma
+                out[by - ey0, bx - ex0] = sg * d0 + (1.0 - sg) * chroma
             else:
-                out[by - ey0, bx - ex0] = sg * chroma + (1.0 - sg) * d[0]
+                out[by - ey0, bx - ex0] = sg * chroma + (1.0 - sg) * d0
     return out
 
 
@@ -168,28 +189,8 @@ def _center_surround_kernel(theta, phi, lum, sat, bins, s, rc, rq, printed_eq5):
     """D on the block grid with windows clipped to the image (thesis §3.3.2.2)."""
     hist, ssat, cnt = _block_histograms(theta, phi, lum, sat, bins, s)
     nby, nbx = cnt.shape
-    return _center_surround_blocks(hist, ssat, cnt, rc, rq, printed_eq5, 0, nby, 0, nbx)
-
-
-@numba.njit(cache=True, nogil=True)
-def _gather_blocks(hist, ssat, cnt, iy, ix):
-    """``hist[iy][:, ix]`` (and the same for ``ssat``, ``cnt``) as contiguous arrays: numpy's
-    fancy indexing of the 4-D histogram cost as much as the whole centre–surround pass."""
-    ny, nx = iy.size, ix.size
-    bins = hist.shape[3]
-    h2 = np.empty((ny, nx, 3, bins), hist.dtype)
-    s2 = np.empty((ny, nx), ssat.dtype)
-    c2 = np.empty((ny, nx), cnt.dtype)
-    for y in range(ny):
-        sy = iy[y]
-        for x in range(nx):
-            sx = ix[x]
-            s2[y, x] = ssat[sy, sx]
-            c2[y, x] = cnt[sy, sx]
-            for ch in range(3):
-                for i in range(bins):
-                    h2[y, x, ch, i] = hist[sy, sx, ch, i]
-    return h2, s2, c2
+    iy, ix = np.arange(nby), np.arange(nbx)
+    return _center_surround_blocks(hist, ssat, cnt, rc, rq, printed_eq5, iy, ix, 0, nby, 0, nbx)
 
 
 def _reflect_index(n: int, pad: int) -> np.ndarray:
@@ -223,18 +224,8 @@ def _center_surround_from_channels(theta, phi, lum, sat, p: float, cfg: Percepti
         nby, nbx = cnt.shape
         py, px = min(rq + 1, nby - 1), min(rq + 1, nbx - 1)
         iy, ix = _reflect_index(nby, py), _reflect_index(nbx, px)
-        hist, ssat, cnt = _gather_blocks(hist, ssat, cnt, iy, ix)
         grid = _center_surround_blocks(
-            hist,
-            ssat,
-            cnt,
-            rc,
-            rq,
-            printed,
-            py,
-            py + nby,
-            px,
-            px + nbx,
+            hist, ssat, cnt, rc, rq, printed, iy, ix, py, py + nby, px, px + nbx
         )
         return np.ascontiguousarray(_upsample(grid, s, (h, w)))
     grid = _center_surround_kernel(theta, phi, lum, sat, cfg.bins, s, rc, rq, printed)
@@ -462,17 +453,28 @@ def _fuse(m: np.ndarray, d: np.ndarray, cfg: PerceptionConfig, bc=None) -> np.nd
 _STRETCH_FLOOR = 0.05
 
 
+#: Samples of the enhancement sigmoid over [0, 1]: linear interpolation between them is
+#: within 5e-6 of the sigmoid at the steepest slope used (20).
+_SIGMOID_STEPS = 1024
+
+
 @numba.njit(cache=True, nogil=True, fastmath=True)
 def _enhance_kernel(sal, scale, tau, slope, out):
-    """``out = sigmoid(slope (sal * scale - tau))`` per pixel; returns (min, max)."""
+    """``out = sigmoid(slope (sal * scale - tau))`` per pixel (``sal * scale`` in [0, 1],
+    the sigmoid interpolated from a table); returns (min, max)."""
+    n = _SIGMOID_STEPS
+    table = np.empty(n + 2, np.float32)
+    for i in range(n + 2):
+        table[i] = 1.0 / (1.0 + math.exp(-slope * (i / n - tau)))
     h, w = sal.shape
     lo = np.float32(np.inf)
     hi = np.float32(-np.inf)
+    step = scale * np.float32(n)
     for y in range(h):
         for x in range(w):
-            v = np.float32(1.0) / (
-                np.float32(1.0) + math.exp(-slope * (sal[y, x] * scale - tau))
-            )
+            t = min(sal[y, x] * step, np.float32(n))
+            i = int(t)
+            v = table[i] + (t - np.float32(i)) * (table[i + 1] - table[i])
             out[y, x] = v
             lo = min(lo, v)
             hi = max(hi, v)

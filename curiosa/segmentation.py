@@ -121,27 +121,34 @@ def _segment_kernel(
     n = h * w
     lut = _alpha_table(a, b, c)
     parent = np.empty(n, np.int32)
-    cnt = np.zeros(n, np.float64)
-    ml = np.zeros(n, np.float64)
-    mp = np.zeros(n, np.float64)
-    mt = np.zeros(n, np.float64)
+    # Region statistics are written when a region starts, so they need no zeroing.
+    cnt = np.empty(n, np.float64)
+    ml = np.empty(n, np.float64)
+    mp = np.empty(n, np.float64)
+    mt = np.empty(n, np.float64)
     nreg = 0
     for y in range(h):
+        prev = -1  # root of the left neighbour: the region the previous pixel joined
+        up_label = -1  # the last upper label looked up, and its root
+        up_root = -1
         for x in range(w):
             lv = lum[y, x]
             pv = phi[y, x]
             tv = theta[y, x]
-            rl = -1
+            rl = prev
             ru = -1
-            if x > 0:
-                rl = _find(parent, labels[y, x - 1])
             if y > 0:
-                ru = _find(parent, labels[y - 1, x])
+                lab = labels[y - 1, x]
+                if lab != up_label:
+                    up_label = lab
+                    up_root = _find(parent, lab)
+                ru = up_root
             if rl >= 0 and ru >= 0 and rl != ru:
                 # Algorithm 3's merge: the two neighbouring regions are alike.
                 if _dist(ml[rl], mp[rl], mt[rl], ml[ru], mp[ru], mt[ru], lut, g0) < merge_delta:
                     rl = _union(parent, cnt, ml, mp, mt, rl, ru)
                     ru = rl
+                    up_label = -1  # roots changed: look the next upper label up again
             target = -1
             if rl >= 0 and ru >= 0 and rl != ru:
                 # Two distinct regions: join the nearer if it is close enough.
@@ -177,9 +184,15 @@ def _segment_kernel(
             if target < 0:
                 target = nreg
                 parent[target] = target
+                cnt[target] = 1.0
+                ml[target] = lv
+                mp[target] = pv
+                mt[target] = tv
                 nreg += 1
+            else:
+                _add_pixel(cnt, ml, mp, mt, target, lv, pv, tv)
             labels[y, x] = target
-            _add_pixel(cnt, ml, mp, mt, target, lv, pv, tv)
+            prev = target
 
     if min_px > 1:
         _absorb_small_regions(labels, parent, cnt, ml, mp, mt, nreg, min_px, lut, g0)

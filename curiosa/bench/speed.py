@@ -123,7 +123,7 @@ def _methods() -> list[Method]:
     from .. import extract_objects, peers
     from ..color import sirgb_and_saturation
     from ..config import resolve_config
-    from ..extraction import _fragments_from_selection, select_segments
+    from ..extraction import fragments_from_map
     from ..saliency import saliency_from_channels
     from ..segmentation import segment_channels
 
@@ -140,9 +140,7 @@ def _methods() -> list[Method]:
             sal = saliency_from_channels(th, ph, lu, sa, P, cfg)[0]
             return img, segment_channels(th, ph, lu, cfg), sal, cfg
 
-        def select(img, labels, sal, cfg):
-            keep = select_segments(labels, sal, cfg)
-            return _fragments_from_selection(img, labels, sal, keep, cfg)
+        select = fragments_from_map
 
         methods += [
             Method(f"curiosa.{cname}.sirgb", group, "siRGB + saturation", lambda i: (i,),
