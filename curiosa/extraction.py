@@ -148,6 +148,11 @@ def _segment_stats(labels, sal, nlab, band=0):
 
 def select_segments(labels: np.ndarray, sal: np.ndarray, cfg: PerceptionConfig) -> np.ndarray:
     """Eq. 11: boolean per segment label, True where the segment is salient."""
+    return _select(labels, sal, cfg)[0]
+
+
+def _select(labels: np.ndarray, sal: np.ndarray, cfg: PerceptionConfig):
+    """Eq. 11's selection and every segment's mean saliency."""
     from .saliency import border_band
 
     nlab = int(labels.max()) + 1
@@ -161,7 +166,7 @@ def select_segments(labels: np.ndarray, sal: np.ndarray, cfg: PerceptionConfig) 
         keep &= var * (255.0**2) > cfg.t_var
     if cfg.border_cut < 1.0:
         keep &= edge / np.maximum(cnt, 1.0) <= cfg.border_cut
-    return keep
+    return keep, mean
 
 
 @numba.njit(cache=True, nogil=True)
@@ -252,6 +257,152 @@ def _components(mask: np.ndarray, min_px: float) -> tuple[np.ndarray, np.ndarray
     return comp, stats, [k for k in range(1, n) if stats[k, cv2.CC_STAT_AREA] > min_px]
 
 
+@numba.njit(cache=True, nogil=True)
+def _split_seeds(m, lab, seg_mean, step, min_px):
+    """The first level at which ``m`` falls apart (see :func:`_split`), on a graph.
+
+    The nodes are the 8-connected runs of one segment label inside ``m``; a threshold
+    keeps whole nodes, so the pixel components of ``m & (mean > t)`` are the components
+    of the node graph restricted to the nodes above ``t`` and their sizes are sums of
+    node sizes: every level costs a pass over the node edges, not over the pixels.
+
+    Returns the seed image (int32, part ids 1..n in raster order of their first pixel,
+    0 elsewhere) and n; n < 2 means ``m`` does not fall apart.
+    """
+    h, w = m.shape
+    # One raster pass: provisional run ids (1-based) joined by a union-find when two
+    # earlier neighbours of one label meet, and the pairs of neighbours of two labels.
+    prov = np.zeros((h, w), np.int32)
+    parent = np.zeros(h * w + 1, np.int32)  # a run per pixel at worst
+    pcnt = np.zeros(h * w + 1, np.int64)
+    ea = np.empty(4 * h * w, np.int32)
+    eb = np.empty(4 * h * w, np.int32)
+    other = np.empty(4, np.int32)
+    ne = 0
+    nprov = 0
+    for y in range(h):
+        for x in range(w):
+            if not m[y, x]:
+                continue
+            lv = lab[y, x]
+            cur = 0
+            no = 0
+            # the four neighbours already visited: left, up-left, up, up-right
+            for j in range(4):
+                yy = y if j == 0 else y - 1
+                xx = x - 1 if j < 2 else (x if j == 2 else x + 1)
+                if yy < 0 or xx < 0 or xx >= w or not m[yy, xx]:
+                    continue
+                q = prov[yy, xx]
+                if lab[yy, xx] == lv:
+                    if cur == 0:
+                        cur = q
+                    elif q != cur:
+                        ra, rb = _find_root(parent, cur), _find_root(parent, q)
+                        if ra != rb:
+                            parent[max(ra, rb)] = min(ra, rb)
+                        # carry the root on, so the next pixels meet equal ids
+                        cur = min(ra, rb)
+                else:
+                    other[no] = q
+                    no += 1
+            if cur == 0:
+                nprov += 1
+                cur = nprov
+                parent[cur] = cur
+            prov[y, x] = cur
+            pcnt[cur] += 1
+            for i in range(no):
+                ea[ne] = cur
+                eb[ne] = other[i]
+                ne += 1
+    # runs -> nodes 0..nn-1
+    node_of = np.full(nprov + 1, -1, np.int32)
+    cnt = np.zeros(nprov + 1, np.int64)
+    mean = np.zeros(nprov + 1, np.float64)
+    nn = 0
+    for y in range(h):
+        for x in range(w):
+            q = prov[y, x]
+            if q == 0:
+                continue
+            r = _find_root(parent, q)
+            if node_of[r] < 0:
+                node_of[r] = nn
+                mean[nn] = seg_mean[lab[y, x]]
+                nn += 1
+    for q in range(1, nprov + 1):
+        k = node_of[_find_root(parent, q)]
+        node_of[q] = k
+        cnt[k] += pcnt[q]
+    # node pairs, each once: the levels below walk this list
+    code = np.empty(ne, np.int64)
+    for e in range(ne):
+        a, b = node_of[ea[e]], node_of[eb[e]]
+        code[e] = min(a, b) * nn + max(a, b)
+    code = np.unique(code)
+    ne = code.size
+    for e in range(ne):
+        ea[e] = code[e] // nn
+        eb[e] = code[e] % nn
+    vals = np.unique(mean[:nn])
+    t = max(vals[0], 1e-3)
+    top = vals[-1]
+    seen = -np.inf  # the last level whose parts were counted
+    npart = 0
+    part = np.arange(nn)
+    size = np.zeros(nn, np.int64)
+    while t * step < top:
+        t *= step
+        changed = False
+        for v in vals:
+            if v > seen and v <= t:
+                changed = True
+                break
+        if not changed:
+            continue  # no node dropped out since `seen`: the parts are unchanged
+        seen = t
+        for k in range(nn):
+            part[k] = k
+            size[k] = 0
+        for e in range(ne):
+            a, b = ea[e], eb[e]
+            if mean[a] > t and mean[b] > t:
+                ra, rb = _find_root(part, a), _find_root(part, b)
+                if ra != rb:
+                    part[max(ra, rb)] = min(ra, rb)
+        for k in range(nn):
+            if mean[k] > t:
+                size[_find_root(part, k)] += cnt[k]
+        npart = 0
+        for k in range(nn):
+            if mean[k] > t and part[k] == k and size[k] > min_px:
+                npart += 1
+        if npart != 1:
+            break
+    seeds = np.zeros((h, w), np.int32)
+    if npart < 2:
+        return seeds, npart
+    pid = np.zeros(nn, np.int32)
+    n = 0
+    for y in range(h):
+        for x in range(w):
+            q = prov[y, x]
+            if q == 0:
+                continue
+            k = node_of[q]
+            if mean[k] <= t:
+                continue
+            r = _find_root(part, k)
+            if size[r] <= min_px:
+                continue
+            if pid[r] == 0:
+                n += 1
+                pid[r] = n
+            seeds[y, x] = pid[r]
+    return seeds, n
+
+
 def _split(m: np.ndarray, lab: np.ndarray, seg_mean: np.ndarray, step: float,
            min_px: float) -> list[np.ndarray]:
     """Split one component (``m``, bool, over the label crop ``lab``) into the objects it
@@ -264,28 +415,12 @@ def _split(m: np.ndarray, lab: np.ndarray, seg_mean: np.ndarray, step: float,
     and each part is split in turn. A component that never falls apart is one object.
     """
     out, stack = [], [m]
-    means = seg_mean[lab]  # every piece is a part of the same crop
     while stack:
         m = stack.pop()
-        vals = np.unique(means[m])
-        t, top = max(float(vals[0]), 1e-3), float(vals[-1])
-        parts: list[int] = []
-        comp = None
-        seen = -np.inf  # the last level whose parts were counted
-        while t * step < top:
-            t *= step
-            if not ((vals > seen) & (vals <= t)).any():
-                continue  # no segment dropped out since `seen`: the parts are unchanged
-            seen = t
-            comp, _, parts = _components(m & (means > t), min_px)
-            if len(parts) != 1:
-                break
-        if len(parts) < 2:
+        seeds, n = _split_seeds(m, lab, seg_mean, float(step), float(min_px))
+        if n < 2:
             out.append(m)
             continue
-        seeds = np.zeros(m.shape, np.int32)
-        for r, k in enumerate(parts, 1):
-            seeds[comp == k] = r
         free = (seeds == 0).view(np.uint8)
         # nearest seed pixel of every pixel; its seed id is the part the pixel joins
         _, near = cv2.distanceTransformWithLabels(free, cv2.DIST_L2, 5,
@@ -293,20 +428,23 @@ def _split(m: np.ndarray, lab: np.ndarray, seg_mean: np.ndarray, step: float,
         ids = np.zeros(int(near.max()) + 1, np.int32)
         ids[near[free == 0]] = seeds[free == 0]
         grown = np.where(m, ids[near], 0)
-        stack.extend(grown == r for r in range(1, len(parts) + 1))
+        stack.extend(grown == r for r in range(1, n + 1))
     return out
 
 
-def _fragments_from_selection(image, labels, sal, keep, cfg) -> tuple[list[Fragment], np.ndarray]:
+def _fragments_from_selection(
+    image, labels, sal, keep, cfg, seg_mean=None
+) -> tuple[list[Fragment], np.ndarray]:
     """The fragments made of the kept segments (``keep``, bool per label) and the union of
-    those segments, (H, W) bool."""
+    those segments, (H, W) bool. ``seg_mean``: the segments' mean saliency, when known."""
     h, w = labels.shape
     if not keep.any():
         return [], np.zeros((h, w), bool)
     comp, comp_of, area, ssum, box = _selection_components(labels, keep, sal)
     min_px = max(1.0, cfg.min_area * h * w)
-    seg_mean = None
-    if cfg.split > 0:
+    if cfg.split <= 0:
+        seg_mean = None
+    elif seg_mean is None:
         _, seg_mean, _, _ = _segment_stats(labels, sal, keep.size)
     frags: list[Fragment] = []
     for k in range(1, area.size):
@@ -374,7 +512,8 @@ def fragments_from_map(
     selected : (H, W) bool ndarray
         Union of the kept segments (before the area filter).
     """
-    return _fragments_from_selection(image, labels, sal, select_segments(labels, sal, cfg), cfg)
+    keep, seg_mean = _select(labels, sal, cfg)
+    return _fragments_from_selection(image, labels, sal, keep, cfg, seg_mean)
 
 
 def extract(
