@@ -50,28 +50,41 @@ def _atan2_first_quadrant(y, x):
     return a if y <= x else np.float32(math.pi / 2.0) - a
 
 
-@numba.njit(cache=True, nogil=True, fastmath=True)
+#: Fast-math flags of the pixel kernel: no NaN/inf/signed-zero care and fused
+#: multiply-adds, but exact division and square root (approximate reciprocals would move
+#: the angles by up to 3e-5, and every threshold downstream with them).
+_PIXEL_MATH = {"nnan", "ninf", "nsz", "contract"}
+
+
+@numba.njit(cache=True, nogil=True, fastmath=_PIXEL_MATH)
 def _sirgb_kernel(img, theta, phi, lum, sat):
+    # One flat loop over the interleaved pixels: with (y, x, c) indexing the loop did not
+    # vectorise and cost 6x more.
     h, w = img.shape[0], img.shape[1]
+    n = h * w
+    flat = img.reshape(n * 3)
+    th = theta.reshape(n)
+    ph = phi.reshape(n)
+    lu = lum.reshape(n)
+    sa = sat.reshape(n)
     ascale = np.float32(_ANGLE_SCALE)
     iscale = np.float32(_INTENSITY_SCALE)
     bt = np.float32(BLACK_THETA)
     bp = np.float32(BLACK_PHI)
-    for y in range(h):
-        for x in range(w):
-            r = np.float32(img[y, x, 0])
-            g = np.float32(img[y, x, 1])
-            b = np.float32(img[y, x, 2])
-            rg = math.sqrt(r * r + g * g)
-            n = math.sqrt(r * r + g * g + b * b)
-            black = n == 0.0
-            # theta = arccos(B / |RGB|) = atan2(|RG|, B); phi = atan2(G, R).
-            t = _atan2_first_quadrant(rg, b) * ascale
-            p = _atan2_first_quadrant(g, r) * ascale
-            theta[y, x] = bt if black else min(t, np.float32(255.0))
-            phi[y, x] = bp if black else min(p, np.float32(255.0))
-            lum[y, x] = n * iscale
-            sat[y, x] = (max(r, max(g, b)) - min(r, min(g, b))) * np.float32(1.0 / 255.0)
+    for i in range(n):
+        r = np.float32(flat[3 * i])
+        g = np.float32(flat[3 * i + 1])
+        b = np.float32(flat[3 * i + 2])
+        rg = math.sqrt(r * r + g * g)
+        norm = math.sqrt(r * r + g * g + b * b)
+        black = norm == 0.0
+        # theta = arccos(B / |RGB|) = atan2(|RG|, B); phi = atan2(G, R).
+        t = _atan2_first_quadrant(rg, b) * ascale
+        p = _atan2_first_quadrant(g, r) * ascale
+        th[i] = bt if black else min(t, np.float32(255.0))
+        ph[i] = bp if black else min(p, np.float32(255.0))
+        lu[i] = norm * iscale
+        sa[i] = (max(r, max(g, b)) - min(r, min(g, b))) * np.float32(1.0 / 255.0)
 
 
 def sirgb_and_saturation(
@@ -91,7 +104,7 @@ def sirgb_and_saturation(
     saturation : (H, W) float32 ndarray in [0, 1]
         ``(max(R, G, B) - min(R, G, B)) / 255``, the ``C_c`` of Eq. 3.
     """
-    img = as_rgb_image(image)
+    img = np.ascontiguousarray(as_rgb_image(image))
     h, w = img.shape[:2]
     theta = np.empty((h, w), np.float32)
     phi = np.empty((h, w), np.float32)

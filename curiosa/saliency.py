@@ -55,21 +55,27 @@ def _reference_colour(theta, phi, lum, band):
 
 @numba.njit(cache=True, nogil=True)
 def _global_kernel(theta, phi, lum, sat, band, out):
+    # float32 throughout (the reference colour is summed in float64): it halves the cost,
+    # and M moves by one float32 rounding step.
     h, w = lum.shape
-    mt, mp, ml = _reference_colour(theta, phi, lum, band)
+    rt, rp, rl = _reference_colour(theta, phi, lum, band)
+    mt, mp, ml = np.float32(rt), np.float32(rp), np.float32(rl)
     # The saturation of an 8-bit RGB pixel takes the 256 values k / 255: its sigmoid is
     # looked up (the same float32 value the colour conversion computes), not evaluated.
-    weight = np.empty(256, np.float64)
+    weight = np.empty(256, np.float32)
     for k in range(256):
         weight[k] = _sigmoid(10.0 * (np.float32(k) * np.float32(1.0 / 255.0) - 0.5))
-    for y in range(h):
-        for x in range(w):
-            dt = mt - theta[y, x]
-            dp = mp - phi[y, x]
-            m_chroma = math.sqrt(dt * dt + dp * dp)
-            m_int = abs(ml - lum[y, x])
-            s = weight[min(int(sat[y, x] * 255.0 + 0.5), 255)]
-            out[y, x] = s * m_chroma + (1.0 - s) * m_int
+    n = h * w
+    th, ph, lu = theta.reshape(n), phi.reshape(n), lum.reshape(n)
+    sa, o = sat.reshape(n), out.reshape(n)
+    one = np.float32(1.0)
+    for i in range(n):
+        dt = mt - th[i]
+        dp = mp - ph[i]
+        m_chroma = math.sqrt(dt * dt + dp * dp)
+        m_int = abs(ml - lu[i])
+        s = weight[min(int(sa[i] * np.float32(255.0) + np.float32(0.5)), 255)]
+        o[i] = s * m_chroma + (one - s) * m_int
 
 
 @numba.njit(cache=True, nogil=True)

@@ -220,21 +220,42 @@ def _absorb_small_regions(labels, parent, cnt, ml, mp, mt, nreg, min_px, lut, g0
     the merging rounds then only walk that edge list.
     """
     h, w = labels.shape
+    # The raster pass left provisional ids; with every pixel on its region's root the
+    # scan below lists only pairs of distinct regions (several times fewer).
+    for y in range(h):
+        for x in range(w):
+            labels[y, x] = _find(parent, labels[y, x])
     cap = 2 * h * w
     ea = np.empty(cap, np.int32)
     eb = np.empty(cap, np.int32)
     ne = 0
+    # A boundary repeats its pair pixel after pixel: a pair equal to the one met just
+    # before in the same direction (the pixel above for left-right pairs, the pixel to
+    # the left for up-down pairs) is not listed again. The first occurrence of every
+    # pair keeps its place, so the rounds below choose the same neighbours.
+    last_a = np.full(w, -1, np.int32)  # left-right pair at (y - 1, x)
+    last_b = np.full(w, -1, np.int32)
     for y in range(h):
+        va = -1  # up-down pair at (y, x - 1)
+        vb = -1
         for x in range(w):
             r = labels[y, x]
-            if x + 1 < w and labels[y, x + 1] != r:
-                ea[ne] = r
-                eb[ne] = labels[y, x + 1]
-                ne += 1
-            if y + 1 < h and labels[y + 1, x] != r:
-                ea[ne] = r
-                eb[ne] = labels[y + 1, x]
-                ne += 1
+            if x + 1 < w:
+                q = labels[y, x + 1]
+                if q != r and not (last_a[x] == r and last_b[x] == q):
+                    ea[ne] = r
+                    eb[ne] = q
+                    ne += 1
+                last_a[x] = r
+                last_b[x] = q
+            if y + 1 < h:
+                q = labels[y + 1, x]
+                if q != r and not (va == r and vb == q):
+                    ea[ne] = r
+                    eb[ne] = q
+                    ne += 1
+                va = r
+                vb = q
     root_of = np.empty(nreg, np.int32)
     best = np.empty(nreg, np.int32)
     bestd = np.empty(nreg, np.float64)

@@ -47,6 +47,26 @@ def test_sirgb_chromaticity_invariant_to_intensity():
     np.testing.assert_allclose(l2, 2 * l1, rtol=1e-4)
 
 
+def test_sirgb_matches_the_formulas_and_takes_views():
+    """The fast kernel against numpy's arctan2 (its polynomial is within 1e-5 rad) on
+    random pixels, and a strided view gives what its copy gives."""
+    from curiosa.color import sirgb_and_saturation
+
+    rng = np.random.default_rng(7)
+    img = rng.integers(1, 256, (30, 41, 3)).astype(np.uint8)
+    theta, phi, lum, sat = sirgb_and_saturation(img)
+    rgb = img.astype(np.float64)
+    r, g, b = rgb[..., 0], rgb[..., 1], rgb[..., 2]
+    scale = 255.0 / (np.pi / 2)
+    np.testing.assert_allclose(theta, np.arctan2(np.hypot(r, g), b) * scale, atol=2e-3)
+    np.testing.assert_allclose(phi, np.arctan2(g, r) * scale, atol=2e-3)
+    np.testing.assert_allclose(lum, np.sqrt(r * r + g * g + b * b) / np.sqrt(3), rtol=1e-6)
+    np.testing.assert_allclose(sat, (rgb.max(-1) - rgb.min(-1)) / 255.0, atol=1e-7)
+    view = img[::-2, 1::2]
+    for a, c in zip(sirgb_and_saturation(view), sirgb_and_saturation(view.copy()), strict=True):
+        np.testing.assert_array_equal(a, c)
+
+
 # --- saliency ----------------------------------------------------------------------------
 
 
