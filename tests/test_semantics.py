@@ -360,6 +360,9 @@ def test_default_and_thesis_scoring():
         (dict(score="test"), "score"),
         (dict(consistency=-0.1), "consistency"),
         (dict(explain_away=True, views="majority"), "explain_away"),
+        (dict(support=-1), "support"),
+        (dict(support=1.5), "support"),
+        (dict(useful=1.5), "useful"),
     ],
 )
 def test_bad_scoring_parameters_raise(kw, match):
@@ -367,3 +370,89 @@ def test_bad_scoring_parameters_raise(kw, match):
 
     with pytest.raises(ParameterError, match=match):
         WordLearner(**kw).observe([[1.0, 2.0, 3.0]], ["red"]).fit()
+
+
+# ------------------------------------------------------------------ mute words (support)
+
+
+def _black_print_world():
+    """obj79 in miniature: "black" is said once, with "yellow", on an object whose only
+    colours are yellow (the black print merged into the yellow); yellow and white
+    objects besides."""
+    rng = np.random.default_rng(3)
+    world = [(*make_object(rng, ["yellow"], noise=0.5, impertinent=0), ("black", "yellow"))]
+    for words in (["yellow"], ["yellow"], ["white", "yellow"], ["white"], ["white"],
+                  ["white", "yellow"], ["yellow"]):
+        world.append((*make_object(rng, words, impertinent=0), tuple(words)))
+    return world
+
+
+def _black_belief(corpus):
+    """Every feature to yellow or white, except one yellow patch of observation 0 to
+    black (a belief the GA can reach: it explains observation 0's "black")."""
+    k = {w: i for i, w in enumerate(corpus.words)}
+    protos = np.array([PROTOS["yellow"], PROTOS["white"]])
+    near = np.linalg.norm(corpus.X[:, None] - protos[None], axis=2).argmin(axis=1)
+    a = np.where(near == 0, k["yellow"], k["white"])
+    a[0] = k["black"]
+    return a, k
+
+
+def test_a_word_never_said_rightly_is_mute():
+    corpus = Corpus(_fix(_black_print_world()))
+    a, k = _black_belief(corpus)
+    yellow_x = corpus.X[:1] + np.array([[0.0, 0, 0], [1.0, -1, 1]])  # near black's patch
+
+    def problem(**kw):
+        clf = GaussianWords(min_share=0.01, reject=None, learn_thresholds=True,
+                            log_margin=True)
+        return BeliefProblem(corpus, clf, 20.0, score="held_out", **kw)
+
+    # without support, "black" keeps its yellow patch and wins yellow features anew
+    said0, clf0 = problem().describe_all(a)
+    assert not hasattr(clf0, "muted_")
+    assert (clf0.predict(yellow_x)[0] == k["black"]).any()
+    # most of the area it wins lies on yellow objects where it is not said: mute, never
+    # predicted, its features go to yellow
+    said1, clf1 = problem(support=1, useful=0.5).describe_all(a)
+    assert clf1.muted_.tolist() == [w == "black" for w in corpus.words]
+    assert not said1[:, k["black"]].any()
+    assert (clf1.predict(yellow_x)[0] == k["yellow"]).all()
+    assert said1[:, k["yellow"]].sum() >= said0[:, k["yellow"]].sum()
+    # support alone: said rightly once (on its own object, whose patch it keeps when
+    # held out), so support 1 keeps it and support 2 mutes it
+    _, clf2 = problem(support=1).describe_all(a)
+    assert not clf2.muted_.any()
+    _, clf3 = problem(support=2).describe_all(a)
+    assert clf3.muted_[k["black"]] and not clf3.muted_[k["yellow"]]
+    # the area criterion alone mutes it too
+    _, clf4 = problem(useful=0.5).describe_all(a)
+    assert clf4.muted_.tolist() == clf1.muted_.tolist()
+    # words said rightly and mostly where they win stay
+    assert not clf1.muted_[k["white"]] and not clf3.muted_[k["white"]]
+    with pytest.raises(ValueError, match="support"):
+        problem(support=-1)
+    with pytest.raises(ValueError, match="useful"):
+        problem(useful=1.5)
+
+
+def test_mute_words_leave_an_unsupported_word_without_meaning():
+    world = _black_print_world()
+    wl = _learner(world, seed=0, support=1, useful=0.5).fit()
+    # off in both configs (measured no better on COIL-100)
+    for config in ("default", "thesis"):
+        p = WordLearner(config)._resolved()
+        assert p["support"] == 0 and p["useful"] == 0.0
+    assert not hasattr(_learner(world, seed=0).fit().classifier_, "muted_")
+    assert wl.get_params()["support"] == 1
+    assert wl.classifier_.muted_[wl.words_.index("black")]
+    rng = np.random.default_rng(11)
+    for _ in range(3):
+        x, w = make_object(rng, ["yellow"], impertinent=0)
+        assert [t for t, _ in wl.describe(x, w)] == ["yellow"]
+    assert any(q.kind == "unused" and q.words == ("black",) for q in wl.questions())
+    # the mute word survives saving
+    again = WordLearner.from_bytes(wl.to_bytes())
+    assert not again.classifier_.present_[wl.words_.index("black")]
+    x, w = make_object(rng, ["yellow"], impertinent=0)
+    assert again.describe(x, w) == wl.describe(x, w)

@@ -26,6 +26,10 @@ again whenever a belief is materialised.
 - Mutation (§4.3.3.5): X(u) is rebuilt from ``I_aux`` (features seen with u and held by no
   other interpretation): a random member seeds it, the others join by proximity as in
   Algorithm 5. Strength s mutates ``round(s)`` words.
+- Mute words (default config, ``support`` / ``useful``): a word the belief does not say
+  rightly on enough scored observations, or whose won area lies mostly where it is not
+  said, is dropped from the description (its features go to the next most probable
+  word) and from the fitted classifier.
 """
 
 from __future__ import annotations
@@ -86,6 +90,22 @@ class BeliefProblem(Problem[np.ndarray]):
         black-and-yellow object) can claim features that its high share threshold
         never lets it name, and then steals them from the right word on new objects;
         the term makes every such stolen feature cost fitness.
+    support : int
+        A word must be said rightly (with the tutor) on at least ``support`` of the
+        scored observations for its interpretation to name anything (0 = thesis: every
+        word names the features it wins). A word below it is *mute*: its features go to
+        the next most probable word and the fitted classifier never predicts it
+        (``muted_``). Why: a word tagged on one or two objects whose colour no segment
+        shows on its own (the black print of obj79 merged into its yellow) gets an
+        interpretation made of another colour; its learned share threshold is then so
+        high that it is never said, but it still wins those features on new objects and
+        pushes the right word ("yellow") below its threshold.
+    useful : float
+        A word is mute too when less than this share of the area it wins on the scored
+        observations lies in descriptions that rightly say it (0 = off): with the
+        held-out fallback a word said on one object always explains that object, but
+        a "gray" made of shaded white wins the shaded side of every white object and is
+        said on none of them.
     """
 
     def __init__(
@@ -98,7 +118,15 @@ class BeliefProblem(Problem[np.ndarray]):
         shared_pool: bool = True,
         score: str = "train",
         consistency: float = 0.0,
+        support: int = 0,
+        useful: float = 0.0,
     ) -> None:
+        if not 0.0 <= useful <= 1.0:
+            raise ValueError(f"useful must be in [0, 1], got {useful!r}")
+        self.useful = float(useful)
+        if support < 0:
+            raise ValueError(f"support must be >= 0, got {support!r}")
+        self.support = int(support)
         if not 0.0 <= consistency < 1.0:
             raise ValueError(f"consistency must be in [0, 1), got {consistency!r}")
         self.consistency = float(consistency)
@@ -220,10 +248,51 @@ class BeliefProblem(Problem[np.ndarray]):
         if clf.learn_thresholds:
             tg = c.tagged
             clf.fit_thresholds(sh[tg], c.U[tg])
+        mutes = (self.support > 0 or self.useful > 0) and not explain
+        if mutes:
+            sh, lab = self._mute(clf, sh, lab, ll if ll is not None else clf._scores(c.X)[0])
+            if fit:
+                clf.present_ = clf.present_ & ~clf.muted_
         if explain:
             said, _ = clf.explain_away_said(ll, lab, c.w, c.obs, self.Q)
             return said, clf, lab
-        return clf.said(sh), clf, lab
+        said = clf.said(sh)
+        if mutes:
+            said &= ~clf.muted_[None, :]
+        return said, clf, lab
+
+    def _mute(
+        self, clf: GaussianWords, sh: np.ndarray, lab: np.ndarray, ll: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Silence the words said rightly on fewer than ``support`` tagged observations,
+        or with less than ``useful`` of the area they win in rightly-said descriptions:
+        their features take the next most probable word still speaking, and shares and
+        thresholds are computed again, until no further word is silenced.
+        Features rejected in the first pass (``lab < 0``) stay unnamed. Sets
+        ``clf.muted_`` (K,) bool; returns the new shares and labels."""
+        c = self.c
+        tg = c.tagged
+        rows = np.arange(len(lab))
+        unnamed = lab < 0
+        mute = np.zeros(self.K, dtype=bool)
+        for _ in range(self.K):
+            right = clf.said(sh)[tg] & c.U[tg]
+            tp = np.sum(right, axis=0)
+            won = sh[tg] if sh.ndim == 2 else np.nanmean(sh[tg], axis=1)
+            useful = np.sum(np.where(right, won, 0.0), axis=0)
+            new = ~mute & ((tp < self.support)
+                           | (useful < self.useful * np.sum(won, axis=0)))
+            if not new.any():
+                break
+            mute |= new
+            llm = np.where(mute[None, :], -np.inf, ll)
+            best = np.argmax(llm, axis=1)
+            lab = np.where(unnamed | ~np.isfinite(llm[rows, best]), -1, best)
+            sh = clf.describe_shares(lab, c.wv, c.obs, self.Q)
+            if clf.learn_thresholds:
+                clf.fit_thresholds(sh[tg], c.U[tg])
+        clf.muted_ = mute
+        return sh, lab
 
     def fitness(self, genome: np.ndarray) -> float:
         said, _, lab = self._describe(genome, fit=False)

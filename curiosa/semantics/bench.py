@@ -45,6 +45,10 @@ TARGETS = {
 }
 
 
+# Mute words (off in both configs, measured no better): the scoring table's variant.
+MUTE = dict(support=1, useful=0.5)
+
+
 def _learner(config: str = "default", **kw) -> Callable[[int], WordLearner]:
     return lambda seed=0: WordLearner(config, seed=seed, **kw)
 
@@ -174,6 +178,9 @@ def run(
             "held-out observations, geometric margin (default)": dict(),
             "default + consistency term (λ = 0.25)": dict(consistency=0.25),
             "default + description by elimination": dict(explain_away=True),
+            "default + mute words (support = 1, useful = 0.5)": dict(**MUTE),
+            "default + mute words by support only (support = 1)": dict(support=1),
+            "default + mute words by useful area only (useful = 0.5)": dict(useful=0.5),
         }
         sco = _colour_variants(
             {name: (data, kw) for name, kw in scoring.items()},
@@ -361,8 +368,15 @@ def markdown(res: dict) -> str:
               "belief is rewarded for meanings that carry over to other objects. "
               "Geometric margin: a learned threshold sits at the geometric mean of the "
               "widest gap between shares with and without the word (held-out shares of a "
-              "secondary colour are 2-15 %). Colour words, cross-validation, GA seed 0 "
-              "unless stated:", "", "| scoring | exact |", "| --- | --- |"]
+              "secondary colour are 2-15 %). Mute words (off by default): a word said rightly "
+              "on fewer than `support` = 1 training observations, or with less than "
+              "`useful` = 50 % of the area it wins lying in descriptions that rightly say "
+              "it, names nothing: its features go to the next most probable word (a "
+              "\"black\" learned from the yellow of obj79 no longer steals the yellow of "
+              "new objects; a \"gray\" learned from shaded white no longer steals white) "
+              "and the learner asks for more examples instead. Colour words, "
+              "cross-validation, GA seed 0 unless stated:", "", "| scoring | exact |",
+              "| --- | --- |"]
         for name, r in res["scoring"].items():
             L.append(f"| {name} | {_pct(r['exact'])} ± {100 * r['exact_sd']:.1f} |")
     L += ["", "## Keeping impertinent features from producing words", "",

@@ -21,9 +21,9 @@ Two configurations (spec §11):
   by the classifier fitted without its own features, thresholds learned from those), so
   the GA prefers meanings that carry over to new objects. The reject option, a
   kernel-density classifier, per-view description rules, a consistency term in the
-  fitness and description by elimination are available (``reject``,
+  fitness, description by elimination and mute words are available (``reject``,
   ``classifier="kernel"``, ``views="majority"`` / ``"learned"``, ``consistency``,
-  ``explain_away``) but measured no better on COIL-100 (see
+  ``explain_away``, ``support`` / ``useful``) but measured no better on COIL-100 (see
   ``bench/results/semantics.md``, ``curiosa bench semantics``).
 """
 
@@ -74,6 +74,8 @@ LEARNER_CONFIGS: dict[str, dict] = {
         consistency=0.0,
         explain_away=False,
         log_margin=False,
+        support=0,
+        useful=0.0,
     ),
     "default": dict(
         proximity=20.0,
@@ -91,6 +93,8 @@ LEARNER_CONFIGS: dict[str, dict] = {
         consistency=0.0,
         explain_away=False,
         log_margin=True,
+        support=0,
+        useful=0.0,
     ),
 }
 
@@ -182,6 +186,19 @@ class WordLearner:
         Learned share thresholds at the geometric mean of the widest gap (default
         config): held-out shares of a secondary colour are small (2-15 %), and the
         arithmetic midpoint of 2 % and 30 % would miss most of them.
+    support : int
+        A word must be said rightly (held-out descriptions of the training observations)
+        on at least this many observations to name anything (0 in both configs).
+    useful : float
+        ... and at least this share of the area it wins on them must lie in descriptions
+        that rightly say it (0 in both configs). A word failing either is *mute*
+        (:class:`~.beliefs.BeliefProblem`): never predicted, so a word tagged on one or
+        two objects with a junk meaning ("black" made of obj79's yellow) does not steal
+        the features of the right word on new objects, and the learner asks for more
+        examples of it (not with ``explain_away``, which hands failing words' features
+        on itself). Measured no better: ``support=1, useful=0.5``, colour 5 x 5-fold CV
+        on the 38 COIL objects, GA seeds 0 / 3 / 4: 61.1 / 61.1 / 58.9 % against
+        60.0 / 61.1 / 59.5 % without; warm / cool / neutral 62.6 % against 64.7 %.
     uncertain : float
         Posterior below which a feature is "uncertain" (robot-to-human questions, §4.4).
     seed : int
@@ -223,6 +240,8 @@ class WordLearner:
         consistency: float | None = None,
         explain_away: bool | None = None,
         log_margin: bool | None = None,
+        support: int | None = None,
+        useful: float | None = None,
         uncertain: float = 0.6,
         seed: int = 0,
     ) -> None:
@@ -249,6 +268,8 @@ class WordLearner:
         self.consistency = consistency
         self.explain_away = explain_away
         self.log_margin = log_margin
+        self.support = support
+        self.useful = useful
         self.uncertain = uncertain
         self.seed = seed
         self.observations_: list[Observation] = []
@@ -260,7 +281,7 @@ class WordLearner:
             "mutation_rate", "saturation", "patience", "proximity", "seed_weighted",
             "reject", "min_share", "var_floor", "singletons", "learn_thresholds", "shared_pool",
             "classifier", "bandwidth", "views", "score", "consistency", "explain_away",
-            "log_margin", "uncertain", "seed",
+            "log_margin", "support", "useful", "uncertain", "seed",
         ]
         return {k: getattr(self, k) for k in keys}
 
@@ -273,7 +294,7 @@ class WordLearner:
         for k in (
             "seed_weighted", "min_share", "var_floor", "singletons", "learn_thresholds",
             "shared_pool", "classifier", "bandwidth", "views", "score",
-            "consistency", "explain_away", "log_margin",
+            "consistency", "explain_away", "log_margin", "support", "useful",
         ):
             if getattr(self, k) is not None:
                 p[k] = getattr(self, k)
@@ -294,6 +315,11 @@ class WordLearner:
             raise ParameterError("explain_away needs views='pool'")
         if not 0.0 <= p["consistency"] < 1.0:
             raise ParameterError(f"consistency must be in [0, 1), got {p['consistency']!r}")
+        sup = p["support"]
+        if isinstance(sup, bool) or not isinstance(sup, (int, np.integer)) or sup < 0:
+            raise ParameterError(f"support must be an integer >= 0, got {p['support']!r}")
+        if not 0.0 <= p["useful"] <= 1.0:
+            raise ParameterError(f"useful must be in [0, 1], got {p['useful']!r}")
         if p["proximity"] is not None and p["proximity"] <= 0:
             raise ParameterError(f"proximity must be > 0 or None, got {p['proximity']!r}")
         return p
@@ -365,7 +391,8 @@ class WordLearner:
             clf = GaussianWords(**clf_kw)
         problem = BeliefProblem(
             corpus, clf, p["proximity"], p["seed_weighted"], shared_pool=p["shared_pool"],
-            score=p["score"], consistency=p["consistency"],
+            score=p["score"], consistency=p["consistency"], support=int(p["support"]),
+            useful=float(p["useful"]),
         )
         initial = []
         prev = getattr(self, "assignment_", None)
