@@ -38,11 +38,17 @@ Measures
   detectors measured free of the extraction's current quality).
 * **Frame budget**: ``n_scale`` objects (50) learned from their 18 learning views
   (true cut-outs), then detection on held-out views restricted to one CPU core
-  (``sched_setaffinity``, ``cv2.setNumThreads(1)``, one matching thread) within a 33 ms
-  budget: ms per frame (mean, p95), share of frames within budget, detection rate under
-  the budget and without it; for SIFT also two cheaper settings (fewer detections): the
-  frame's keypoints computed on a 0.75x frame, and descriptors sampled one octave coarser
-  than their keypoints (``train_object(coarse=True)``).
+  (``sched_setaffinity``, ``cv2.setNumThreads(1)``, one BLAS thread, one matching thread)
+  within a 33 ms budget: ms per frame (mean, p95), share of frames within budget,
+  detection rate under the budget and without it (CPU time of a full search: the least of
+  ``CPU_REPEATS`` runs, the variants taking each frame in turn); for SIFT also two cheaper
+  settings (fewer detections): the frame's keypoints computed on a 0.75x frame, and
+  descriptors sampled one octave coarser than their keypoints
+  (``train_object(coarse=True)``); for "lite" also its cheapest
+  setting (the 500 strongest frame keypoints, spread over the frame; 16 FLANN checks).
+  In budget mode, index lookups and verifications not started by the deadline are
+  skipped (each object's first candidate and the first chunk of lookups excepted, see
+  ``KeypointDetector(guarantee_first=True)``), so a frame overruns by at most those.
 """
 
 from __future__ import annotations
@@ -56,6 +62,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+from threadpoolctl import threadpool_limits  # a dependency of scikit-learn
 
 from .detectors.keypoints import KeypointDetector, draw_detections, train_object
 from .extraction import Fragment, extract_objects
@@ -164,18 +171,25 @@ def _train_detectors(grouper, big: dict[int, int], method: str) -> tuple[Keypoin
 
 
 TEXTURED_KEYPOINTS = 50  # mean keypoints per template of a "textured" object
+CPU_REPEATS = 2  # full searches per frame and variant in the frame-budget test (least kept)
 
 
 def _evaluate(det: KeypointDetector, gid_obj: dict[int, int], tests, learned: list[int],
-              budget_ms=None) -> dict:
+              budget_ms=None, detections=None, times=None) -> dict:
+    """Detection measures of ``det`` on ``tests``; with ``detections`` (and ``times``, ms),
+    those of an earlier run, one list per test, instead of running it."""
     hits = Counter()
     fp = 0
     n_pos = Counter()
     ms = []
     detectable = set(gid_obj.values())
-    for s, target in tests:
-        ds = det.detect(s.image, budget_ms=budget_ms)
-        ms.append(det.last_stats.ms)
+    for i, (s, target) in enumerate(tests):
+        if detections is None:
+            ds = det.detect(s.image, budget_ms=budget_ms)
+            ms.append(det.last_stats.ms)
+        else:
+            ds = detections[i]
+            ms.append(times[i] if times is not None else 0.0)
         if target is not None:
             n_pos[target] += 1
         got = set()
@@ -282,6 +296,10 @@ def _scale_test(views, n_scale, pool_objs, bg_test, rng, methods, progress) -> d
     old_threads = cv2.getNumThreads()
     cpus = _one_core()
     cv2.setNumThreads(1)
+    # numpy's BLAS too ("lite" multiplies small matrices): its threads, started before the
+    # process was pinned, would otherwise spin against each other on the one core (2x the
+    # CPU time of "lite" measured that way)
+    blas = threadpool_limits(limits=1, user_api="blas")
     # (name, method, detector options, training options)
     variants = [(m, m, {}, {}) for m in methods]
     if "sift" in methods:  # cheaper settings: fewer detections for less CPU
@@ -290,44 +308,60 @@ def _scale_test(views, n_scale, pool_objs, bg_test, rng, methods, progress) -> d
             ("sift, frame x0.75", "sift", {"frame_scale": 0.75}, {}),  # 0.75x frame
             ("sift, coarse descriptors", "sift", {}, {"coarse": True}),  # sampled 1 octave up
         ]
+    if "lite" in methods:  # the 500 strongest frame keypoints (spread), 16 FLANN checks
+        at = [v[0] for v in variants].index("lite") + 1
+        variants[at:at] = [("lite, 500 keypoints, 16 checks", "lite",
+                            {"frame_features": 500, "checks": 16}, {})]
     out["variants"] = [name for name, _, _, _ in variants]
     try:
+        dets = {}
         for name, method, kw, train_kw in variants:
             det = KeypointDetector(method, budget_ms=33.0, threads=1, **kw)
             for o in objs:
                 pairs = [views(o, a) for a in LEARN_ANGLES]
                 det.add(train_object(o, [c for c, _ in pairs], [m for _, m in pairs],
                                      method=method, **train_kw))
-            gid_obj = {o: o for o in objs}
             det.detect(tests[0][0].image)  # warm-up (index build)
-            budget = _evaluate(det, gid_obj, tests, objs, budget_ms=33.0)
-            ms, cpu = [], []
-            within = cpu_within = 0
-            for s, _ in tests:
-                det.detect(s.image, budget_ms=33.0)
-                ms.append(det.last_stats.ms)
-                within += det.last_stats.ms <= 33.0 + 1.0
-            free = _evaluate(det, gid_obj, tests, objs, budget_ms=None)
-            for s, _ in tests:  # the work of a full search, in CPU time of the one core
-                det.detect(s.image, budget_ms=None)
-                cpu.append(det.last_stats.cpu_ms)
-                cpu_within += det.last_stats.cpu_ms <= 33.0
+            dets[name] = det
+        gid_obj = {o: o for o in objs}
+        # Round robin: each frame goes through every variant in turn, so that all of them
+        # see the same load from whatever else the machine runs; a full search's CPU time
+        # is the least of CPU_REPEATS runs (interference only ever adds time).
+        budget = {n: ([], []) for n in dets}
+        free = {n: [] for n in dets}
+        cpu = {n: [np.inf] * len(tests) for n in dets}
+        for rep in range(CPU_REPEATS):
+            for i, (s, _) in enumerate(tests):
+                for name, det in dets.items():
+                    if rep == 0:
+                        budget[name][0].append(det.detect(s.image, budget_ms=33.0))
+                        budget[name][1].append(det.last_stats.ms)
+                    ds = det.detect(s.image, budget_ms=None)
+                    cpu[name][i] = min(cpu[name][i], det.last_stats.cpu_ms)
+                    if rep == 0:
+                        free[name].append(ds)
+        for name, det in dets.items():
+            ms, c = budget[name][1], cpu[name]
+            b = _evaluate(det, gid_obj, tests, objs, detections=budget[name][0], times=ms)
+            f = _evaluate(det, gid_obj, tests, objs, detections=free[name])
             out[name] = {
                 "templates": sum(len(m.templates) for m in det.models.values()),
-                "cpu_ms_per_frame_full_search_mean": round(float(np.mean(cpu)), 1),
-                "cpu_ms_per_frame_full_search_p95": round(float(np.percentile(cpu, 95)), 1),
+                "cpu_ms_per_frame_full_search_mean": round(float(np.mean(c)), 1),
+                "cpu_ms_per_frame_full_search_p95": round(float(np.percentile(c, 95)), 1),
                 "frames_full_search_within_33ms_cpu_pct": round(
-                    100.0 * cpu_within / len(tests), 1),
+                    100.0 * sum(v <= 33.0 for v in c) / len(tests), 1),
                 "ms_per_frame_mean": round(float(np.mean(ms)), 1),
                 "ms_per_frame_p95": round(float(np.percentile(ms, 95)), 1),
-                "frames_within_budget_pct": round(100.0 * within / len(tests), 1),
-                "detection_pct_33ms": budget["detection_pct"],
-                "false_positive_pct_33ms": budget["false_positive_pct"],
-                "detection_pct_no_budget": free["detection_pct"],
-                "ms_per_frame_no_budget": free["ms_per_frame_mean"],
+                "frames_within_budget_pct": round(
+                    100.0 * sum(v <= 33.0 + 1.0 for v in ms) / len(tests), 1),
+                "detection_pct_33ms": b["detection_pct"],
+                "false_positive_pct_33ms": b["false_positive_pct"],
+                "detection_pct_no_budget": f["detection_pct"],
+                "false_positive_pct_no_budget": f["false_positive_pct"],
             }
             det.close()
     finally:
+        blas.restore_original_limits()
         cv2.setNumThreads(old_threads)
         if cpus:
             os.sched_setaffinity(0, set(cpus))
@@ -369,7 +403,7 @@ def _gallery(path: Path, grouper, labels, det_pair, tests, n_groups=8, per_group
 def run_objects_bench(coil, backgrounds, n_objects: int = 20, n_scale: int = 50,
                       seed: int = 0, config: str = "robot-mbd", p: float = 0.4,
                       out="bench/results", min_members: int = 5, n_negatives: int = 100,
-                      methods=("sift", "orb"), progress: bool = True) -> dict:
+                      methods=("sift", "lite", "orb"), progress: bool = True) -> dict:
     """Run the whole benchmark; write ``objects.md``, ``objects.json`` and
     ``objects_gallery.png`` to ``out``; return the results (with a ``summary`` line)."""
     t_start = time.perf_counter()
@@ -503,14 +537,17 @@ def _markdown(r: dict, methods) -> str:
         "",
         "Wall-clock times depend on what else the machine runs (see the load average "
         "above); the CPU time of a full search (every candidate verified, one thread, "
-        "`cv2.setNumThreads(1)`, process pinned to one core) is the work one core does "
-        "per frame.",
+        "`cv2.setNumThreads(1)`, process pinned to one core; the least of "
+        f"{CPU_REPEATS} runs, every frame going through all methods in turn so that they "
+        "share the same load) is the work one core does per frame. In budget mode, index "
+        "lookups and verifications not started by the deadline are skipped, but the frame's "
+        "features, the first chunk of lookups and each object's first candidate always run.",
         "",
         "| method | templates | CPU ms/frame, full search (mean / p95) | full searches "
         "<= 33 ms CPU (%) | wall ms/frame in budget mode (mean / p95) | frames within "
         "budget, wall (%) | detection in 33 ms budget (%) | false pos. (%) | detection, "
-        "full search (%) |",
-        "|---|---:|---:|---:|---:|---:|---:|---:|---:|",
+        "full search (%) | false pos., full search (%) |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for m in fb.get("variants", methods):
         b = fb[m]
@@ -520,7 +557,8 @@ def _markdown(r: dict, methods) -> str:
                      f"{b['ms_per_frame_mean']} / {b['ms_per_frame_p95']} | "
                      f"{b['frames_within_budget_pct']} | "
                      f"{b['detection_pct_33ms']} | {b['false_positive_pct_33ms']} | "
-                     f"{b['detection_pct_no_budget']} |")
+                     f"{b['detection_pct_no_budget']} | "
+                     f"{b.get('false_positive_pct_no_budget', '–')} |")
     lines += ["", "Per-object hits (full pipeline, first method): "
               + ", ".join(f"{k}: {v}" for k, v in
                           f["detectors"][methods[0]]["per_object_hits"].items()),

@@ -233,11 +233,12 @@ def test_coarse_descriptors_same_keypoints_other_descriptors_still_detect():
     img = scene(16, 10, None, 0, seed=2).image
     g = np.ascontiguousarray(img[..., 1])  # any grey image: both paths see the same one
     ext = _make_extractor("sift", det.frame_features)
+    rows = lambda d: d[np.lexsort(d.T[::-1])]  # noqa: E731 - frames come strongest first
     _, want = _detect_compute(ext, g, None, True)
-    np.testing.assert_array_equal(det.frame_features_of(g)[1], want)
+    np.testing.assert_array_equal(rows(det.frame_features_of(g)[1]), rows(want))
     det.add(train_object(1, [view(1, 0)[0]], [view(1, 0)[1]]))
     _, want = _detect_compute(ext, g, None, False)
-    np.testing.assert_array_equal(det.frame_features_of(g)[1], want)
+    np.testing.assert_array_equal(rows(det.frame_features_of(g)[1]), rows(want))
     det.close()
 
 
@@ -266,3 +267,95 @@ def test_index_candidates_group_matches_by_template(sift):
         assert all(np.any(np.all(tp == row, axis=1)) for row in src)
         assert all(np.any(np.all(np.hstack([fpts, fattr]) == row, axis=1)) for row in dst)
     assert cands[0][1] == 16
+
+
+@pytest.fixture(scope="module")
+def lite():
+    det = _trained("lite")
+    yield det
+    det.close()
+
+
+def test_lite_finds_held_out_views_and_nothing_else(lite):
+    hits = sum(_hit(lite, scene(o, a, None, bg, seed=a + bg), o)
+               for o in OBJ_IDS for a in HELD_OUT for bg in (0, 1))
+    assert hits >= 10, hits  # of 12
+    wrong = sum(d.label != o for o in OBJ_IDS for a in HELD_OUT
+                for d in lite.detect(scene(o, a, None, 0, seed=a).image))
+    assert wrong == 0
+    for bg in (0, 1):
+        assert lite.detect(background(bg)[0]) == []
+    m = lite.models[16]
+    assert m.templates[0].descriptors.shape[1] == 64
+    m2 = ObjectModel.from_bytes(m.to_bytes())
+    assert m2.method == "lite"
+    np.testing.assert_array_equal(m2.templates[0].descriptors, m.templates[0].descriptors)
+
+
+def test_lite_keypoints_turn_and_scale_with_the_image():
+    import cv2
+
+    from curiosa.detectors.keypoints import LiteFeatures, _pose_consistent
+
+    g = np.ascontiguousarray(scene(16, 0, 1, 0, seed=4).image[..., 1])
+    H = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    H[:2] = cv2.getRotationMatrix2D((160.0, 120.0), -40.0, 1.25)  # +40° in image axes
+    warped = cv2.warpAffine(g, H[:2], (320, 240))
+    ext = LiteFeatures(800)
+    k1, d1 = ext.detect_and_compute(g)
+    k2, d2 = ext.detect_and_compute(warped)
+    assert len(k1) > 200 and d1.shape[1] == 64
+    assert np.all(k1[:-1, 2] >= 0) and np.all(k1[:, 3] > 0)
+    m = cv2.BFMatcher(cv2.NORM_L2).knnMatch(d1, d2, k=2)
+    good = [a for a, b in m if a.distance < 0.8 * b.distance]
+    src = k1[[a.queryIdx for a in good]]
+    dst = k2[[a.trainIdx for a in good]]
+    proj = src[:, :2] @ H[:2, :2].T + H[:2, 2]
+    right = np.hypot(*(proj - dst[:, :2]).T) < 2.0
+    assert right.sum() >= 60 and right.mean() > 0.8, (right.sum(), right.mean())
+    # orientation and size follow the transform (what the pose check relies on)
+    ok = _pose_consistent(H, src[right][:, 2:], dst[right][:, 2:], max_angle=15, max_scale=1.2)
+    assert ok.mean() > 0.9
+
+
+def test_lite_spreads_frame_keypoints_when_it_must_cut():
+    from curiosa.detectors.keypoints import LiteFeatures
+
+    g = background(0)[0][..., 1].astype(np.float32)
+    img = g.copy()
+    img[:, 160:] = 128 + (g[:, 160:] - 128) * 0.35  # the right half at a third of the contrast
+    img = np.ascontiguousarray(np.clip(img, 0, 255).astype(np.uint8))
+    every = LiteFeatures(5000).detect_and_compute(img)[0]
+    assert len(every) > 300 and 0.15 < (every[:, 0] > 165).mean() < 0.4
+    right = [(LiteFeatures(200, spread=s).detect_and_compute(img)[0][:, 0] > 165).mean()
+             for s in (False, True)]
+    # cut by contrast, the weak half loses its keypoints; spread, it keeps a fair share
+    assert right[0] < 0.15 and right[1] > 0.3, right
+
+
+def test_budget_stops_index_lookups_and_frame_descriptors_come_strongest_first(sift):
+    from curiosa.detectors.keypoints import QUERY_CHUNK
+
+    s = scene(16, 10, 19, 0, seed=2)
+    ds = sift.detect(s.image, budget_ms=None)
+    n = sift.last_stats.frame_keypoints
+    assert n > QUERY_CHUNK and not sift.last_stats.out_of_time and ds
+    assert sift.last_stats.queries_skipped == 0
+    # late: only the first chunk (the strongest keypoints) is looked up
+    sift.detect(s.image, budget_ms=0.001)
+    st = sift.last_stats
+    assert st.out_of_time and st.queries_skipped == n - QUERY_CHUNK
+    sift.guarantee_first = False  # strict: no lookup at all
+    try:
+        assert sift.detect(s.image, budget_ms=0.001) == []
+        assert sift.last_stats.queries_skipped == n
+    finally:
+        sift.guarantee_first = True
+    ext = sift._extractor
+    kps = ext.detect(np.ascontiguousarray(s.image[..., 1]), None)
+    from curiosa.detectors.keypoints import _keypoints
+
+    pts, _ = _keypoints(ext, np.ascontiguousarray(s.image[..., 1]), None, False)
+    resp = {(round(k.pt[0], 3), round(k.pt[1], 3)): k.response for k in kps}
+    r = [resp[(round(float(x), 3), round(float(y), 3))] for x, y in pts[:50, :2]]
+    assert r == sorted(r, reverse=True)

@@ -1,7 +1,9 @@
 """Keypoint-matching detector learned from a group's fragments (thesis §3.5.2.1, spec §8).
 
 The thesis matched SURF keypoints; SURF is patented and not in OpenCV's wheels, so SIFT is
-the default and ORB the fast option. Each fragment of a group becomes a *template*: its
+the default, ORB the fast binary option and "lite" (:class:`LiteFeatures`: SIFT-like
+keypoints on the frame's own pixel grid, SURF-like 64-d descriptors) the fast one that
+detects about as much as SIFT. Each fragment of a group becomes a *template*: its
 keypoints (centres inside the fragment's mask, descriptors from the unmasked crop so that
 the object's edge against its surroundings is described, as the thesis asks) are
 extracted once, at training time.
@@ -23,13 +25,14 @@ Detection in a frame:
    not folded, not degenerate, scale within ``scale_range`` of the template's size);
 4. the projected outline (the fragment's contour) and its bounding box are the detection.
 
-Many templates are matched in parallel threads (``concurrent.futures``; OpenCV releases the
-GIL inside ``knnMatch`` and ``findHomography``) until the per-frame time budget runs out
-(the thesis: "until the next frame arrives"). Templates are tried in rounds: the first round
-takes the template with most keypoints of every object, the second round the second best
-of every object, and so on — "templates with most keypoints first" without letting one
-richly textured object use the whole budget. Once an object is found, its remaining
-templates are skipped.
+Frame descriptors are looked up strongest first ("lite": spread over the frame) in chunks,
+so that a frame budget can stop the lookups; then templates are verified in parallel
+threads (``concurrent.futures``; OpenCV releases the GIL inside ``knnMatch`` and
+``findHomography``) until the per-frame time budget runs out (the thesis: "until the next
+frame arrives"). Templates are tried in rounds: the first round takes the template with
+most keypoints of every object, the second round the second best of every object, and so
+on — "templates with most keypoints first" without letting one richly textured object use
+the whole budget. Once an object is found, its remaining templates are skipped.
 """
 
 from __future__ import annotations
@@ -52,12 +55,13 @@ __all__ = [
     "Detection",
     "DetectionStats",
     "KeypointDetector",
+    "LiteFeatures",
     "ObjectModel",
     "Template",
     "train_object",
 ]
 
-METHODS = ("sift", "orb")
+METHODS = ("sift", "orb", "lite")
 # SIFT contrast threshold: lower than Lowe's 0.04 because fragments are small and many
 # household objects are weakly textured (measured on COIL-100: see bench/results).
 SIFT_CONTRAST = 0.02
@@ -65,16 +69,20 @@ SIFT_CONTRAST = 0.02
 # into clutter (tuned on learning views only), detected as many objects or more.
 SIFT_LAYERS = 2
 # Ratio-test defaults per method, tuned on COIL learning views only (templates from
-# views 0°, 40°, ..., tests on 20°, 60°, ... on learning backgrounds; bench/results).
-DEFAULT_RATIO = {"sift": 0.95, "orb": 0.8}
+# views 0°, 40°, ..., tests on 20°, 60°, ... on learning backgrounds; bench/results);
+# "lite" takes SIFT's values (its 64-d descriptors are L2-normalised like SIFT's).
+DEFAULT_RATIO = {"sift": 0.95, "orb": 0.8, "lite": 0.95}
 #: RANSAC inliers needed by default: ORB's binary descriptors collide more often, so
 #: four chance inliers through clutter are common (1.3 % false positives in
 #: ``bench objects``); six keep it under the thesis's 0.5 %.
-DEFAULT_MIN_INLIERS = {"sift": 4, "orb": 6}
+DEFAULT_MIN_INLIERS = {"sift": 4, "orb": 6, "lite": 4}
 LEGACY_RATIO = 0.85
+#: Frame descriptors looked up in the template index per call; the frame budget is checked
+#: between calls (256 lookups take about 5-10 ms on one core).
+QUERY_CHUNK = 256
 
 
-def _make_extractor(method: str, nfeatures: int):
+def _make_extractor(method: str, nfeatures: int, frame: bool = False):
     if method == "sift":
         return cv2.SIFT_create(
             nfeatures=nfeatures, nOctaveLayers=SIFT_LAYERS, contrastThreshold=SIFT_CONTRAST
@@ -89,6 +97,10 @@ def _make_extractor(method: str, nfeatures: int):
             patchSize=15,
             fastThreshold=10,
         )
+    if method == "lite":
+        # frames: keypoints ordered (and cut) round robin over the image, so that the
+        # budget's first lookups cover it all (templates are the object only)
+        return LiteFeatures(nfeatures, spread=frame)
     raise ParameterError(f"unknown keypoint method {method!r}; choose one of {METHODS}")
 
 
@@ -123,8 +135,270 @@ def _detect_compute(ext, g: np.ndarray, mask, coarse: bool):
     return ext.compute(g, kps)
 
 
+# -- "lite": SIFT-like keypoints and a SURF-like descriptor on the image's own pixel grid --
+#
+# OpenCV's SIFT doubles the image first and finds most of the keypoints that match small
+# objects (60 % of the inliers) in that upsampled octave; building it, and describing each
+# keypoint pixel by pixel there, costs most of a 320 x 240 frame's time. "lite" finds the
+# same fine scales (sigma 0.8-1.6 px) by the same DoG extrema but on the frame's own grid,
+# and describes every keypoint from a fixed grid of samples (SURF's sums of rotated
+# gradients and of their absolute values, 4 x 4 cells x 4 = 64 values), so the cost per
+# keypoint does not grow with its scale and everything is a handful of vectorised calls.
+
+_LITE_SIGMA0 = 0.8  # scale of the finest layer (px); SIFT's upsampled octave starts there
+_LITE_SAMPLES = 12  # descriptor samples per side (3 per cell); 16 cost more, found no more
+_LITE_ORI = 9  # orientation samples per side of the disc
+
+
+def _lite_tables():
+    ns = _LITE_SAMPLES
+    # descriptor grid in cell units (-2..2), with a one-sample border: gradients are the
+    # differences of neighbouring samples (a derivative at the keypoint's scale)
+    u = ((np.arange(-1, ns + 1) + 0.5) / (ns / 4) - 2).astype(np.float32)
+    gu, gv = np.meshgrid(u, u)
+    ones = np.ones(gu.size, np.float32)
+    dbx = np.stack([ones, gu.ravel(), -gv.ravel()]).astype(np.float32)  # x = [x, hc, hs] @ dbx
+    dby = np.stack([ones, gu.ravel(), gv.ravel()]).astype(np.float32)  # y = [y, hs, hc] @ dby
+    a, b = np.meshgrid(u[1:-1], u[1:-1])
+    gauss = np.exp(-(a**2 + b**2).ravel() / 8.0)  # sigma: half the window, as SIFT's
+    w = np.clip(1 - np.abs((np.arange(ns) + 0.5) / (ns / 4) - 0.5 - np.arange(4)[:, None]), 0, 1)
+    pool = np.einsum("ra,cb->abrc", w, w).reshape(ns * ns, 16) * gauss[:, None]  # bilinear cells
+    # orientation: a disc of radius 4.5 sigma (SIFT's), Gaussian weight sigma = radius / 3
+    o = np.linspace(-1, 1, _LITE_ORI, dtype=np.float32)
+    oe = np.r_[2 * o[0] - o[1], o, 2 * o[-1] - o[-2]].astype(np.float32)
+    ox, oy = np.meshgrid(oe, oe)
+    ones = np.ones(ox.size, np.float32)
+    obx, oby = np.stack([ones, ox.ravel()]), np.stack([ones, oy.ravel()])
+    ix, iy = np.meshgrid(o, o)
+    r2 = (ix**2 + iy**2).ravel()
+    ow = np.where(r2 <= 1.0, np.exp(-4.5 * r2), 0.0)
+    smooth = np.zeros((36, 36))
+    for i in range(36):  # SIFT's [1 4 6 4 1] / 16 circular smoothing of the histogram
+        for d, wt in ((-2, 1), (-1, 4), (0, 6), (1, 4), (2, 1)):
+            smooth[(i + d) % 36, i] = wt / 16.0
+    f32 = np.float32
+    return (dbx, dby, pool.astype(f32), obx.astype(f32), oby.astype(f32), ow.astype(f32),
+            smooth.astype(f32))
+
+
+_LITE = _lite_tables()
+_NB3 = np.array([(dy, dx) for dy in (-1, 0, 1) for dx in (-1, 0, 1)])  # 3 x 3 offsets
+
+
+class LiteFeatures:
+    """Fast SIFT-like keypoints with 64-d SURF-like descriptors (``method="lite"``).
+
+    Keypoints are extrema of a difference-of-Gaussians stack as in SIFT (two layers per
+    octave, sub-pixel and sub-scale refinement, contrast and edge tests, dominant
+    orientations from a 36-bin gradient histogram, extra keypoints for peaks >= 80 %),
+    but the first two octaves (sigma 0.8-3.2 px) are computed on the image's own pixel
+    grid rather than on a 2x upsampled copy, and descriptors are sampled on a fixed
+    12 x 12 grid scaled and turned with the keypoint, whatever its size.
+
+    Parameters
+    ----------
+    nfeatures : int
+        Largest number of keypoints kept (the highest-contrast ones).
+    contrast, edge : float
+        SIFT's contrast threshold (on [0, 1] intensities, per two layers) and edge ratio.
+    spread : bool, default False
+        Order (and cut to ``nfeatures``) the keypoints round robin over a 4 x 4 grid of
+        the image, strongest first within each cell, rather than by contrast alone
+        (frames: see :class:`KeypointDetector`).
+    """
+
+    def __init__(self, nfeatures: int = 1500, contrast: float = SIFT_CONTRAST, edge: float = 10.0,
+                 spread: bool = False):
+        self.nfeatures = int(nfeatures)
+        self.spread = bool(spread)
+        self.contrast = float(contrast)
+        self.edge = float(edge)
+
+    def _stacks(self, img: np.ndarray):
+        """Gaussian stacks: (resolution, sigmas, images, layers searched for extrema).
+
+        The first stack, at full resolution, spans two octaves (sigma 0.8 -> 6.4, seven
+        images shared by both); each later one is one octave at half the resolution.
+        """
+        k = math.sqrt(2.0)  # two layers per octave (SIFT_LAYERS)
+        g = cv2.GaussianBlur(img, (0, 0), math.sqrt(_LITE_SIGMA0**2 - 0.25))  # camera: 0.5
+        res, sb, n_oct = 1.0, _LITE_SIGMA0, 2
+        while min(g.shape) >= 16:
+            gs, sig = [g], [sb]
+            for i in range(1, 2 * n_oct + 3):
+                sig.append(sb * k**i)
+                gs.append(cv2.GaussianBlur(gs[-1], (0, 0), math.sqrt(sig[-1] ** 2 - sig[-2] ** 2)))
+            yield res, sig, gs, range(1, 2 * n_oct + 1)
+            g = np.ascontiguousarray(gs[2 * n_oct][::2, ::2])
+            sb, res, n_oct = sig[2 * n_oct] / 2, res / 2, 1
+
+    def detect_and_compute(self, g: np.ndarray, mask: np.ndarray | None = None):
+        """Keypoints and descriptors of a grey uint8 image.
+
+        Returns
+        -------
+        kps : (n, 4) float32
+            x, y, orientation (degrees, OpenCV's convention), size (2 sigma, px); highest
+            contrast first (with ``spread``: round robin over the image's cells).
+        desc : (n, 64) float32 or None
+        """
+        img = g.astype(np.float32) * np.float32(1.0 / 255.0)
+        thr0 = 0.25 * self.contrast  # SIFT's pre-test: 0.5 * contrast / layers
+        ker = np.ones((3, 3), np.uint8)
+        found, layers = [], []
+        for res, sig, gs, ext in self._stacks(img):
+            # a maximum or minimum of the DoG among its 26 neighbours is, but for rare
+            # sign changes next to it, a maximum of its absolute value: half the work
+            ad = [cv2.absdiff(gs[j + 1], gs[j]) for j in range(len(gs) - 1)]
+            mx = [cv2.dilate(a, ker) for a in ad]
+            h, w = gs[0].shape
+            for i in ext:
+                c = cv2.bitwise_and(
+                    cv2.compare(ad[i], cv2.max(cv2.max(mx[i - 1], mx[i]), mx[i + 1]), cv2.CMP_GE),
+                    cv2.compare(ad[i], thr0, cv2.CMP_GT),
+                )
+                c[:4], c[-4:], c[:, :4], c[:, -4:] = 0, 0, 0, 0
+                nz = cv2.findNonZero(c)
+                if nz is None:
+                    continue
+                xy = nz.reshape(-1, 2)
+                flat = (xy[:, 1] * w + xy[:, 0])[:, None] + (_NB3[:, 0] * w + _NB3[:, 1])[None]
+                # 3 x 3 x 3 DoG neighbourhoods from the four Gaussian images around layer i
+                gg = [gs[j].ravel()[flat] for j in range(i - 1, i + 3)]
+                dm, d0, dp = gg[1] - gg[0], gg[2] - gg[1], gg[3] - gg[2]
+                v = d0[:, 4]
+                dx, dy = (d0[:, 5] - d0[:, 3]) * 0.5, (d0[:, 7] - d0[:, 1]) * 0.5
+                ds = (dp[:, 4] - dm[:, 4]) * 0.5
+                dxx, dyy = d0[:, 5] + d0[:, 3] - 2 * v, d0[:, 7] + d0[:, 1] - 2 * v
+                dss = dp[:, 4] + dm[:, 4] - 2 * v
+                dxy = (d0[:, 8] - d0[:, 6] - d0[:, 2] + d0[:, 0]) * 0.25
+                dxs = (dp[:, 5] - dp[:, 3] - dm[:, 5] + dm[:, 3]) * 0.25
+                dys = (dp[:, 7] - dp[:, 1] - dm[:, 7] + dm[:, 1]) * 0.25
+                # one Newton step of Lowe's sub-pixel, sub-scale fit (3 x 3 solve by cofactors)
+                c00, c01, c02 = dyy * dss - dys * dys, dxs * dys - dxy * dss, dxy * dys - dxs * dyy
+                c11, c12, c22 = dxx * dss - dxs * dxs, dxy * dxs - dxx * dys, dxx * dyy - dxy * dxy
+                det3 = dxx * c00 + dxy * c01 + dxs * c02
+                ok = np.abs(det3) > 1e-12
+                inv = np.where(ok, 1.0 / np.where(ok, det3, 1.0), 0.0)
+                ox = -(c00 * dx + c01 * dy + c02 * ds) * inv
+                oy = -(c01 * dx + c11 * dy + c12 * ds) * inv
+                os_ = -(c02 * dx + c12 * dy + c22 * ds) * inv
+                contr = v + 0.5 * (dx * ox + dy * oy + ds * os_)
+                tr, det2 = dxx + dyy, dxx * dyy - dxy * dxy
+                ok &= (np.abs(ox) < 1) & (np.abs(oy) < 1) & (np.abs(os_) < 1)
+                ok &= np.abs(contr) * 2 >= self.contrast  # SIFT: |contrast| * layers
+                ok &= (det2 > 0) & (tr * tr * self.edge < (self.edge + 1) ** 2 * det2)
+                if not ok.any():
+                    continue
+                xs = xy[ok, 0] + np.clip(ox[ok], -0.5, 0.5)
+                ys = xy[ok, 1] + np.clip(oy[ok], -0.5, 0.5)
+                s = sig[i] * 2.0 ** (np.clip(os_[ok], -0.5, 0.5) / 2)
+                found.append(np.column_stack([xs / res, ys / res, 2 * s / res, np.abs(contr[ok]),
+                                              np.full(len(xs), len(layers)), s, xs, ys]))
+                layers.append(gs[i])
+        K = np.vstack(found).astype(np.float32) if found else np.zeros((0, 8), np.float32)
+        if mask is not None and len(K):
+            xi = np.clip(K[:, 0].round().astype(np.int64), 0, mask.shape[1] - 1)
+            yi = np.clip(K[:, 1].round().astype(np.int64), 0, mask.shape[0] - 1)
+            K = K[mask[yi, xi] > 0]
+        if self.spread and len(K):
+            # round robin over a 4 x 4 grid of the image, strongest first in every cell: an
+            # object covering an eighth of the frame keeps its share of the keypoints kept
+            # (and of those looked up within a frame budget) instead of losing them to a
+            # high-contrast background
+            h, w = g.shape
+            cell = (np.minimum(K[:, 1] * 4 // h, 3) * 4 + np.minimum(K[:, 0] * 4 // w, 3))
+            order = np.lexsort((-K[:, 3], cell))
+            cs = cell[order].astype(np.int64)
+            first = np.r_[0, np.flatnonzero(np.diff(cs)) + 1]
+            rank = np.arange(len(cs)) - np.repeat(first, np.diff(np.r_[first, len(cs)]))
+            K = K[order[np.lexsort((-K[order, 3], rank))]]
+        else:
+            K = K[np.argsort(-K[:, 3], kind="stable")]
+        K = K[: self.nfeatures]
+        if not len(K):
+            return np.zeros((0, 4), np.float32), None
+        return self._describe(K, layers)
+
+    def _describe(self, K: np.ndarray, layers: list[np.ndarray]):
+        dbx, dby, pool, obx, oby, ow, smooth = _LITE
+        # the Gaussian layers used, one above the other in one image: one remap samples all
+        used = np.unique(K[:, 4].astype(np.int64))
+        atlas = np.zeros((sum(layers[u].shape[0] + 2 for u in used),
+                          max(layers[u].shape[1] for u in used) + 2), np.float32)
+        box = np.zeros((len(layers), 4), np.float32)  # x0, y0, x1, y1 of each layer
+        y = 0
+        for u in used:
+            hh, ww = layers[u].shape
+            atlas[y + 1 : y + 1 + hh, 1 : 1 + ww] = layers[u]
+            box[u] = (1, y + 1, ww, y + hh)
+            y += hh + 2
+        lay = K[:, 4].astype(np.int64)
+        sig, x0, y0 = K[:, 5], K[:, 6] + 1, K[:, 7] + box[lay, 1]
+
+        def sample(xs, ys, rows):
+            # clamped to the keypoint's own layer: samples beyond the image's edge repeat
+            # it (no gradient) rather than read the neighbouring layer in the atlas
+            b = box[lay[rows]]
+            xs = np.clip(xs, b[:, :1], b[:, 2:3])
+            ys = np.clip(ys, b[:, 1:2], b[:, 3:4])
+            return cv2.remap(atlas, xs, ys, cv2.INTER_LINEAR)
+
+        n, no = len(K), _LITE_ORI
+        rad = 4.5 * sig
+        smp = sample(np.column_stack([x0, rad]) @ obx, np.column_stack([y0, rad]) @ oby,
+                     slice(None)).reshape(n, no + 2, no + 2)
+        gx = (smp[:, 1:-1, 2:] - smp[:, 1:-1, :-2]).reshape(n, -1)
+        gy = (smp[:, 2:, 1:-1] - smp[:, :-2, 1:-1]).reshape(n, -1)
+        mag, ang = cv2.cartToPolar(gx, gy)
+        mag *= ow[None]
+        bf = ang * np.float32(36 / (2 * np.pi))
+        b0 = bf.astype(np.int32)
+        w1 = mag * (bf - b0)
+        base = (np.arange(n, dtype=np.int32) * 36)[:, None]
+        hist = np.bincount((base + b0 % 36).ravel(), (mag - w1).ravel(), n * 36)
+        hist += np.bincount((base + (b0 + 1) % 36).ravel(), w1.ravel(), n * 36)
+        hs = hist.reshape(n, 36).astype(np.float32) @ smooth
+        left, right = np.roll(hs, 1, 1), np.roll(hs, -1, 1)
+        peak = (hs > left) & (hs > right) & (hs >= 0.8 * hs.max(axis=1, keepdims=True))
+        pk, pb = np.nonzero(peak)  # keypoint order kept
+        lv, cv, rv = left[pk, pb], hs[pk, pb], right[pk, pb]
+        den = lv - 2 * cv + rv
+        safe = np.abs(den) > 1e-12
+        frac = np.where(safe, 0.5 * (lv - rv) / np.where(safe, den, 1.0), 0.0)
+        theta = ((pb + frac) * (2 * np.pi / 36)).astype(np.float32)  # image axes, y down
+        hw = 3.0 * sig[pk]  # SIFT's cell width: 3 sigma
+        hc, hsn = hw * np.cos(theta), hw * np.sin(theta)
+        nk, ns = len(pk), _LITE_SAMPLES
+        smp = sample(np.column_stack([x0[pk], hc, hsn]) @ dbx,
+                     np.column_stack([y0[pk], hsn, hc]) @ dby, pk).reshape(nk, ns + 2, ns + 2)
+        du = (smp[:, 1:-1, 2:] - smp[:, 1:-1, :-2]).reshape(nk, -1)  # along the keypoint's axes
+        dv = (smp[:, 2:, 1:-1] - smp[:, :-2, 1:-1]).reshape(nk, -1)
+        desc = np.hstack([du @ pool, dv @ pool, np.abs(du) @ pool, np.abs(dv) @ pool])
+        desc *= 512.0 / (np.linalg.norm(desc, axis=1, keepdims=True) + 1e-7)
+        kps = np.column_stack([K[pk, 0], K[pk, 1], np.degrees(theta) % 360.0, K[pk, 2]])
+        return kps.astype(np.float32), np.ascontiguousarray(desc, np.float32)
+
+
+def _keypoints(ext, g: np.ndarray, mask, coarse: bool):
+    """(n, 4) float32 x, y, orientation (degrees), size, and the descriptors of one grey
+    image, whichever the extractor."""
+    if isinstance(ext, LiteFeatures):
+        return ext.detect_and_compute(g, mask)
+    kps, desc = _detect_compute(ext, g, mask, coarse)
+    pts = np.array([(*k.pt, k.angle, k.size) for k in kps], np.float32).reshape(-1, 4)
+    if desc is not None and len(kps):
+        # strongest first, as "lite" returns them: what a frame budget cuts is the weakest
+        order = np.argsort([-k.response for k in kps], kind="stable")
+        pts, desc = pts[order], desc[order]
+    return pts, desc
+
+
+_DESC_SHAPE = {"sift": (128, np.float32), "orb": (32, np.uint8), "lite": (64, np.float32)}
+
+
 def _norm(method: str) -> int:
-    return cv2.NORM_L2 if method == "sift" else cv2.NORM_HAMMING
+    return cv2.NORM_HAMMING if method == "orb" else cv2.NORM_L2
 
 
 def _grey(image: np.ndarray) -> np.ndarray:
@@ -179,7 +453,7 @@ class ObjectModel:
     ----------
     label : int
         The group id.
-    method : {"sift", "orb"}
+    method : {"sift", "orb", "lite"}
     templates : list of Template
         Sorted by number of keypoints, most first.
     coarse : bool
@@ -271,7 +545,7 @@ def make_template(
         The fragment's bounding box (unmasked, so the object's edge is described).
     mask : (h, w) bool, optional
         Object pixels; keypoints are kept only where the (slightly dilated) mask is set.
-    method : {"sift", "orb"}
+    method : {"sift", "orb", "lite"}
     nfeatures : int
         Largest number of keypoints kept.
     upscale_below : int
@@ -299,17 +573,16 @@ def make_template(
         if m8 is not None:
             m8 = cv2.resize(m8, (g.shape[1], g.shape[0]), interpolation=cv2.INTER_NEAREST)
     ext = _make_extractor(method, nfeatures)
-    kps, desc = _detect_compute(ext, g, m8, coarse and method == "sift")
-    if desc is None or not kps:
+    kps, desc = _keypoints(ext, g, m8, coarse and method == "sift")
+    if desc is None or not len(kps):
         pts = np.zeros((0, 2), np.float32)
-        desc = np.zeros(
-            (0, 128 if method == "sift" else 32), np.float32 if method == "sift" else np.uint8
-        )
+        dim, dtype = _DESC_SHAPE[method]
+        desc = np.zeros((0, dim), dtype)
         ang = sc = np.zeros(0, np.float32)
     else:
-        pts = np.array([k.pt for k in kps], np.float32) / s
-        ang = np.array([k.angle for k in kps], np.float32)
-        sc = np.array([k.size for k in kps], np.float32) / s
+        pts = kps[:, :2] / s
+        ang = np.ascontiguousarray(kps[:, 2])
+        sc = kps[:, 3] / s
     return Template(pts, desc, (w, h), _outline(mask, w, h), ang, sc)
 
 
@@ -331,7 +604,7 @@ def train_object(
         The group id reported with detections.
     crops, masks : sequences
         Fragment crops (unmasked bounding boxes) and their bool masks (or None).
-    method : {"sift", "orb"}
+    method : {"sift", "orb", "lite"}
     max_templates : int
         At most this many fragments become templates, chosen evenly along the group's
         arrival order (which, for a moving camera or turntable, spreads them over
@@ -420,6 +693,10 @@ class DetectionStats:
         Templates matched / not reached within the budget (or skipped because their
         object was already found).
     frame_keypoints : int
+    out_of_time : bool
+        The budget ran out before everything was tried.
+    queries_skipped : int
+        Frame descriptors (the weakest) not looked up in the template index in time.
     """
 
     ms: float = 0.0
@@ -429,6 +706,7 @@ class DetectionStats:
     skipped: int = 0
     frame_keypoints: int = 0
     out_of_time: bool = False
+    queries_skipped: int = 0
 
 
 def _template_attrs(t: Template) -> np.ndarray:
@@ -556,7 +834,10 @@ class KeypointDetector:
 
     Parameters
     ----------
-    method : {"sift", "orb"}, default "sift"
+    method : {"sift", "orb", "lite"}, default "sift"
+        ``"lite"``: SIFT-like keypoints found on the frame's own pixel grid and 64-d
+        SURF-like descriptors (:class:`LiteFeatures`): about half SIFT's CPU time per
+        frame for as many detections of 50 learned objects (bench/results/objects.md).
     ratio : float, optional
         Lowe's ratio test (against the nearest *other object* in the index strategy,
         which is why it can be looser than the usual 0.75-0.8; the pose check below
@@ -583,8 +864,9 @@ class KeypointDetector:
     threads : int, default 2
         Matching threads (1 = no thread pool).
     budget_ms : float or None, default 33
-        Per-frame time budget of :meth:`detect`, frame keypoints included; templates not
-        started by then are skipped. None = try every template.
+        Per-frame time budget of :meth:`detect`, frame keypoints included; index lookups
+        (in chunks of ``QUERY_CHUNK`` frame descriptors, strongest first) and templates
+        not started by then are skipped. None = try every template.
     strategy : {"index", "templates"}, default "index"
         ``"index"``: one approximate nearest-neighbour index (FLANN kd-trees for SIFT, LSH
         for ORB) over the descriptors of every template; each frame descriptor is matched
@@ -683,7 +965,7 @@ class KeypointDetector:
         self.checks = int(checks)
         self.models: dict[int, ObjectModel] = {}
         self._index = None
-        self._extractor = _make_extractor(method, self.frame_features)
+        self._extractor = _make_extractor(method, self.frame_features, frame=True)
         self._lock = threading.Lock()
         self._pool: ThreadPoolExecutor | None = None
         self._order: list[tuple[int, int]] | None = None
@@ -742,10 +1024,10 @@ class KeypointDetector:
         # from an older memory) get the original sampling, which the old ones need
         coarse = bool(self.models) and all(m.coarse for m in self.models.values())
         with self._lock:  # feature extractors are not guaranteed thread-safe
-            kps, desc = _detect_compute(self._extractor, g, None, coarse)
-        pts = np.array([k.pt for k in kps], np.float32).reshape(-1, 2) / self.frame_scale
-        attrs = np.array([(k.angle, k.size / self.frame_scale) for k in kps], np.float32)
-        return pts, desc, attrs.reshape(-1, 2)
+            kps, desc = _keypoints(self._extractor, g, None, coarse)
+        pts = kps[:, :2] / self.frame_scale
+        attrs = np.column_stack([kps[:, 2], kps[:, 3] / self.frame_scale])
+        return pts, desc, attrs
 
     # -- geometric verification -------------------------------------------------------
     def _verify(
@@ -844,7 +1126,7 @@ class KeypointDetector:
             self._index = False
             return
         self._idx_data = np.ascontiguousarray(np.vstack(descs))  # flann keeps a pointer
-        if self.method == "sift":
+        if self.method != "orb":
             params = {"algorithm": 1, "trees": 4}  # randomised kd-trees
         else:
             params = {
@@ -859,9 +1141,14 @@ class KeypointDetector:
         self._idx_pts = np.concatenate(pts).astype(np.float32)
         self._idx_known = np.isfinite(self._idx_pts[:, 2:]).all(axis=1)
 
-    def _index_candidates(self, fpts, fdesc, labels):
+    def _index_candidates(self, fpts, fdesc, labels, deadline=None, stats=None):
         """Ratio-test matches grouped by template: list of (n, label, rank, src, dst, votes)
-        (``votes`` counts the template's matches before pose clustering)."""
+        (``votes`` counts the template's matches before pose clustering).
+
+        Frame descriptors (strongest keypoints first) are looked up in chunks of
+        ``QUERY_CHUNK``; past ``deadline`` the remaining ones are left out, so that the
+        frame budget holds (the first chunk always runs).
+        """
         if self._index is None:
             self._build_index()
         if self._index is False:
@@ -870,11 +1157,27 @@ class KeypointDetector:
         if k < 2:
             return []
         q = np.ascontiguousarray(fdesc)
-        idx, dist = self._index.knnSearch(q, k, params={"checks": self.checks})
+        parts = []
+        for a in range(0, len(q), QUERY_CHUNK):
+            # with guarantee_first, the first chunk runs even late (a slow machine still
+            # finds the most salient objects); strictly, nothing starts after the deadline
+            late = deadline is not None and time.perf_counter() > deadline
+            if late and (parts or not self.guarantee_first):
+                if stats is not None:
+                    stats.out_of_time = True
+                    stats.queries_skipped = len(q) - a
+                break
+            parts.append(self._index.knnSearch(q[a : a + QUERY_CHUNK], k,
+                                               params={"checks": self.checks}))
+        if not parts:
+            return []
+        idx = np.vstack([p[0] for p in parts])
+        dist = np.vstack([p[1] for p in parts])
+        fpts = fpts[: len(idx)]
         valid = idx >= 0
         idx = np.where(valid, idx, 0)
         dist = np.where(valid, dist.astype(np.float64), np.inf)
-        if self.method == "sift":
+        if self.method != "orb":
             dist = np.sqrt(np.maximum(dist, 0.0))  # flann returns squared L2
         obj = np.where(valid, self._idx_obj[idx], -1)
         # Lowe (2004): compare with the nearest neighbour from a *different object*, since
@@ -965,7 +1268,7 @@ class KeypointDetector:
         fpts = np.hstack([fpts, fattr])  # x, y, angle, size: what verification needs
         if fdesc is not None and len(fpts) >= self.min_matches and self.models:
             if self.strategy == "index":
-                cands = self._index_candidates(fpts, fdesc, labels)
+                cands = self._index_candidates(fpts, fdesc, labels, deadline, stats)
                 jobs = [
                     (self._verify, (lab, r, s, d, shape, v), lab) for _, lab, r, s, d, v in cands
                 ]
