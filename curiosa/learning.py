@@ -69,7 +69,7 @@ class ObjectLearner:
         are loaded, so a reopened memory recognises what it learned before.
     min_members : int, default 5
         A group gets a detector once it has this many fragments.
-    method : {"sift", "orb"}, default "sift"
+    method : {"sift", "lite", "orb"}, default "sift"
         Keypoint type.
     retrain_growth : float, default 1.5
         Retrain a group's detector when it has grown by this factor since.

@@ -59,7 +59,8 @@ def learn_objects_command(
     min_members: Annotated[int, typer.Option("--min-members", "-n", help="Train a "
                                              "detector for a group once it has N "
                                              "fragments.")] = 5,
-    method: Annotated[str, typer.Option(help="Keypoints: 'sift' or 'orb' (fast).")] = "sift",
+    method: Annotated[str, typer.Option(help="Keypoints: 'sift', 'lite' (about half of "
+                                             "SIFT's CPU) or 'orb'.")] = "sift",
     p: Annotated[float, typer.Option("--p", help="Visual attention scale.")] = 0.4,
     config: Annotated[str, typer.Option(help="Perception parameters: 'robot-mbd' (objects "
                                         "anywhere in view; 'robot' without the "
