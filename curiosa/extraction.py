@@ -24,7 +24,7 @@ from ._validate import MIN_SIDE, as_rgb_image, check_p
 from .color import sirgb_and_saturation
 from .config import PerceptionConfig, resolve_config
 from .saliency import saliency_from_channels
-from .segmentation import segment_channels
+from .segmentation import _find, segment_channels
 
 # A map whose maximum stays below this (on [0, 1]) holds only noise.
 _NOTHING_STANDS_OUT = 0.05
@@ -169,12 +169,14 @@ def _select(labels: np.ndarray, sal: np.ndarray, cfg: PerceptionConfig):
     return keep, mean
 
 
-@numba.njit(cache=True, nogil=True)
-def _find_root(parent, i):
-    while parent[i] != i:
-        parent[i] = parent[parent[i]]
-        i = parent[i]
-    return i
+@numba.njit(cache=True, nogil=True, inline="always")
+def _link(parent, a, b):
+    """Join the sets of ``a`` and ``b`` under the smaller root; return that root (the
+    numbering in raster order of first appearance depends on the smaller root winning)."""
+    ra, rb = _find(parent, a), _find(parent, b)
+    if ra != rb:
+        parent[max(ra, rb)] = min(ra, rb)
+    return min(ra, rb)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -201,18 +203,14 @@ def _selection_components(labels, keep, sal):
             if x + 1 < w:
                 b = labels[y, x + 1]
                 if b != a and keep[b]:
-                    ra, rb = _find_root(parent, a), _find_root(parent, b)
-                    if ra != rb:
-                        parent[max(ra, rb)] = min(ra, rb)
+                    _link(parent, a, b)
             if y + 1 < h:
                 for dx in range(-1, 2):
                     xx = x + dx
                     if 0 <= xx < w:
                         b = labels[y + 1, xx]
                         if b != a and keep[b]:
-                            ra, rb = _find_root(parent, a), _find_root(parent, b)
-                            if ra != rb:
-                                parent[max(ra, rb)] = min(ra, rb)
+                            _link(parent, a, b)
     comp_of = np.zeros(nlab, np.int32)
     root_id = np.zeros(nlab, np.int32)
     n = 0
@@ -227,7 +225,7 @@ def _selection_components(labels, keep, sal):
                 continue
             c = comp_of[a]
             if c == 0:
-                r = _find_root(parent, a)
+                r = _find(parent, a)
                 c = root_id[r]
                 if c == 0:
                     n += 1
@@ -248,13 +246,6 @@ def _selection_components(labels, keep, sal):
             if y > box[c, 3]:
                 box[c, 3] = y
     return comp, comp_of, area[: n + 1], ssum[: n + 1], box[: n + 1]
-
-
-def _components(mask: np.ndarray, min_px: float) -> tuple[np.ndarray, np.ndarray, list[int]]:
-    """8-connected components of ``mask``, their stats, and the ids of those larger than
-    ``min_px``."""
-    n, comp, stats, _ = cv2.connectedComponentsWithStats(mask.view(np.uint8), connectivity=8)
-    return comp, stats, [k for k in range(1, n) if stats[k, cv2.CC_STAT_AREA] > min_px]
 
 
 @numba.njit(cache=True, nogil=True)
@@ -298,11 +289,8 @@ def _split_seeds(m, lab, seg_mean, step, min_px):
                     if cur == 0:
                         cur = q
                     elif q != cur:
-                        ra, rb = _find_root(parent, cur), _find_root(parent, q)
-                        if ra != rb:
-                            parent[max(ra, rb)] = min(ra, rb)
                         # carry the root on, so the next pixels meet equal ids
-                        cur = min(ra, rb)
+                        cur = _link(parent, cur, q)
                 else:
                     other[no] = q
                     no += 1
@@ -326,13 +314,13 @@ def _split_seeds(m, lab, seg_mean, step, min_px):
             q = prov[y, x]
             if q == 0:
                 continue
-            r = _find_root(parent, q)
+            r = _find(parent, q)
             if node_of[r] < 0:
                 node_of[r] = nn
                 mean[nn] = seg_mean[lab[y, x]]
                 nn += 1
     for q in range(1, nprov + 1):
-        k = node_of[_find_root(parent, q)]
+        k = node_of[_find(parent, q)]
         node_of[q] = k
         cnt[k] += pcnt[q]
     # node pairs, each once: the levels below walk this list
@@ -368,12 +356,10 @@ def _split_seeds(m, lab, seg_mean, step, min_px):
         for e in range(ne):
             a, b = ea[e], eb[e]
             if mean[a] > t and mean[b] > t:
-                ra, rb = _find_root(part, a), _find_root(part, b)
-                if ra != rb:
-                    part[max(ra, rb)] = min(ra, rb)
+                _link(part, a, b)
         for k in range(nn):
             if mean[k] > t:
-                size[_find_root(part, k)] += cnt[k]
+                size[_find(part, k)] += cnt[k]
         npart = 0
         for k in range(nn):
             if mean[k] > t and part[k] == k and size[k] > min_px:
@@ -393,7 +379,7 @@ def _split_seeds(m, lab, seg_mean, step, min_px):
             k = node_of[q]
             if mean[k] <= t:
                 continue
-            r = _find_root(part, k)
+            r = _find(part, k)
             if size[r] <= min_px:
                 continue
             if pid[r] == 0:
