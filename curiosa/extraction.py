@@ -23,6 +23,7 @@ import numpy as np
 from ._validate import MIN_SIDE, as_rgb_image, check_p
 from .color import sirgb_and_saturation
 from .config import PerceptionConfig, resolve_config
+from .errors import ParameterError
 from .saliency import saliency_from_channels
 from .segmentation import _find, segment_channels
 
@@ -498,6 +499,16 @@ def fragments_from_map(
     selected : (H, W) bool ndarray
         Union of the kept segments (before the area filter).
     """
+    labels, sal = np.asarray(labels), np.asarray(sal)
+    if labels.ndim != 2 or labels.shape != sal.shape or labels.shape != np.shape(image)[:2]:
+        raise ParameterError(
+            f"labels {labels.shape}, saliency {sal.shape} and image {np.shape(image)} must "
+            "share one (H, W)"
+        )
+    if labels.dtype != np.int32 or sal.dtype != np.float32:
+        raise ParameterError(
+            f"labels must be int32 and saliency float32 (got {labels.dtype}, {sal.dtype})"
+        )
     keep, seg_mean = _select(labels, sal, cfg)
     return _fragments_from_selection(image, labels, sal, keep, cfg, seg_mean)
 

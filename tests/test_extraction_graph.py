@@ -103,3 +103,19 @@ def test_segment_stats_count_the_border_band():
     assert cnt.tolist() == [95.0, 24.0, 1.0]
     assert edge.tolist() == [10 * 12 - 6 * 8 - 1, 0.0, 1.0]
     assert mean.tolist() == [1.0, 1.0, 1.0] and var.max() == 0.0
+
+
+def test_fragments_from_map_names_mismatched_inputs():
+    from curiosa.config import resolve_config
+    from curiosa.errors import ParameterError
+    from curiosa.extraction import fragments_from_map
+
+    cfg = resolve_config("default")
+    img = np.zeros((60, 80, 3), np.uint8)
+    labels = _labels(0)
+    sal = np.zeros(labels.shape, np.float32)
+    assert fragments_from_map(img, labels, sal, cfg)[0] == []
+    with pytest.raises(ParameterError, match="share one"):
+        fragments_from_map(img, labels, sal[:, :-1], cfg)
+    with pytest.raises(ParameterError, match="float32"):
+        fragments_from_map(img, labels, sal.astype(np.float64), cfg)
