@@ -3,12 +3,14 @@
 For every frame:
 
 1. **direct detection** — the keypoint detectors of the objects learned so far look for
-   them in the whole frame, salient or not (Fig. 9's bottom arrow);
+   them in the whole frame, salient or not (Fig. 9's bottom arrow), and so do their
+   Viola–Jones cascades when the learner trains them (``cascade=True``);
 2. **extraction** — the salient objects are cut out (:func:`curiosa.extract_objects`);
 3. **grouping** — the fragments join groups (Algorithm 1, :mod:`curiosa.grouping`);
 4. **learning** — every group that has reached ``min_members`` fragments gets a keypoint
-   detector trained from its fragments, retrained whenever the group has grown by the
-   factor ``retrain_growth`` since the last training.
+   detector trained from its fragments (and, with ``cascade=True``, a cascade whose
+   negatives are the group's recent frames with the object painted black), retrained
+   whenever the group has grown by the factor ``retrain_growth`` since the last training.
 
 Steps 2–4 of one frame and the detections of step 1 are one transaction of the
 long-term memory (:meth:`curiosa.memory.Memory.step`).
@@ -20,13 +22,15 @@ import time
 from collections import deque
 from dataclasses import dataclass, field
 
+import cv2
 import numpy as np
 
 from .detectors.keypoints import Detection, KeypointDetector, ObjectModel, train_object
 from .errors import ParameterError
 from .memory import Memory
 
-__all__ = ["ObjectLearner", "StepResult"]
+__all__ = ["CascadeDetection", "LOOP_CASCADE_PARAMS", "ObjectLearner", "StepResult",
+           "load_cascade"]
 
 
 @dataclass
@@ -41,22 +45,79 @@ class StepResult:
     ms_detect: float = 0.0
     ms_extract: float = 0.0
     ms_learn: float = 0.0
+    cascade_detections: list[CascadeDetection] = field(default_factory=list)
 
 
 def cascade_trainer():
-    """HOOK for the Viola–Jones cascade (``curiosa.detectors.cascade``, issue 4 item 3).
+    """The Viola–Jones trainer (:func:`curiosa.detectors.cascade.train_cascade`).
 
-    Returns the module's ``train_cascade(fragments, masks, negatives, **params)`` function
-    (returning a trainer with ``to_xml_string()``) when that module exists, else None. The
-    learning loop uses it only when asked (``cascade=True``); nothing else here depends on
-    its presence. Positives: the group's stored fragments; negatives: the most recent
-    source frames of the group with the fragment's box painted black (thesis §3.5.2.2).
+    Positives: the group's stored fragments; negatives: the most recent source frames of
+    the group with the fragment's box painted black (thesis §3.5.2.2), and the fragments
+    of other groups (other objects). The learning loop trains one only when asked
+    (``cascade=True``).
     """
+    from .detectors.cascade import train_cascade
+
+    return train_cascade
+
+
+#: Cascade training parameters of the on-line loop. Smaller than those of
+#: ``curiosa bench objects --cascade`` (2000 positives, upsampled negatives, 20 stages,
+#: minutes per object) so that a learning step holds the memory for at most about a
+#: minute; ``ObjectLearner(cascade_params=...)`` overrides any of them.
+#: Kind under which a group's cascade is stored in the memory.
+CASCADE_KIND = "cascade-opencv-xml"
+
+LOOP_CASCADE_PARAMS: dict = {
+    "n_positives": 500,
+    "n_stages": 16,
+    "neg_max_scale": 1.0,
+    "neg_step": 2,
+    "max_training_time": 90.0,
+    "progress": False,
+}
+
+
+@dataclass
+class CascadeDetection:
+    """A learned object found by its Viola–Jones cascade.
+
+    Attributes
+    ----------
+    label : int
+        The object's (group's) id.
+    bbox : tuple of int
+        ``(x, y, w, h)`` in the frame.
+    """
+
+    label: int
+    bbox: tuple[int, int, int, int]
+
+    @property
+    def center(self) -> tuple[float, float]:
+        """Centre of the bounding box."""
+        x, y, w, h = self.bbox
+        return (x + w / 2.0, y + h / 2.0)
+
+
+def load_cascade(xml: str | bytes) -> cv2.CascadeClassifier:
+    """A ``cv2.CascadeClassifier`` read from OpenCV cascade XML held in memory.
+
+    Raises
+    ------
+    ParameterError
+        When the text is not a cascade OpenCV can read.
+    """
+    text = xml.decode("utf-8", "replace") if isinstance(xml, bytes) else str(xml)
+    cc = cv2.CascadeClassifier()
     try:
-        from .detectors import cascade
-    except ImportError:
-        return None
-    return getattr(cascade, "train_cascade", None)
+        fs = cv2.FileStorage(text, cv2.FILE_STORAGE_READ | cv2.FILE_STORAGE_MEMORY)
+        ok = cc.read(fs.getFirstTopLevelNode())
+    except (cv2.error, SystemError):  # OpenCV's parser raises either on malformed text
+        ok = False
+    if not ok or cc.empty():
+        raise ParameterError("not an OpenCV cascade XML that cv2.CascadeClassifier can read")
+    return cc
 
 
 class ObjectLearner:
@@ -82,14 +143,31 @@ class ObjectLearner:
     budget_ms : float or None, default 33
         Per-frame time budget of the direct detection.
     cascade : bool, default False
-        Also train a Viola–Jones cascade per group through :func:`cascade_trainer` (an
-        error when that trainer is not installed).
+        Also train a Viola–Jones cascade for every group that gets a keypoint detector
+        (:mod:`curiosa.detectors.cascade`, exported as OpenCV cascade XML and kept in the
+        memory), and run the stored cascades in the direct detection of every frame
+        (``StepResult.cascade_detections``). Training takes up to about a minute per
+        group (see ``cascade_params``).
+    cascade_params : dict, optional
+        Overrides of :data:`LOOP_CASCADE_PARAMS` (any :class:`CascadeTrainer` parameter).
+    threads : int, default 2
+        Threads of the keypoint matching.
+
+    Attributes
+    ----------
+    detector : KeypointDetector
+        The keypoint detectors of the learned objects.
+    cascades : dict of int to cv2.CascadeClassifier
+        The cascades of the learned objects, by group id (empty unless ``cascade``).
+    trained_at : dict of int to int
+        Members of each group when its detector was last trained.
     """
 
     def __init__(self, memory: Memory, min_members: int = 5, method: str = "sift",
                  retrain_growth: float = 1.5, max_templates: int = 18, p: float | None = 0.4,
                  config: str = "robot-mbd", budget_ms: float | None = 33.0,
-                 cascade: bool = False, threads: int = 2) -> None:
+                 cascade: bool = False, cascade_params: dict | None = None,
+                 threads: int = 2) -> None:
         if min_members < 1:
             raise ParameterError(f"min_members must be >= 1, got {min_members!r}")
         if retrain_growth <= 1.0:
@@ -102,16 +180,32 @@ class ObjectLearner:
         self.max_templates = int(max_templates)
         self.p = p
         self.config = config
-        self.cascade = cascade
-        if cascade and cascade_trainer() is None:
-            raise ParameterError("cascade=True but curiosa.detectors.cascade.train_cascade "
-                                 "is not available")
+        self.cascade = bool(cascade)
+        self.cascade_params = {**LOOP_CASCADE_PARAMS, **(cascade_params or {})}
+        if self.cascade:
+            from .detectors.cascade import CascadeTrainer
+
+            try:  # unknown or invalid parameters are named now, not after a minute
+                CascadeTrainer(**self.cascade_params)._check_params()
+            except TypeError as exc:
+                raise ParameterError(f"cascade_params: {exc}") from None
         self.detector = KeypointDetector(method, budget_ms=budget_ms, threads=threads)
         self._negatives: dict[int, deque] = {}  # cascade only: recent blacked-out frames
+        self._new_cascades: dict[int, str] = {}  # trained in this step, loaded after it
         self.trained_at: dict[int, int] = {}
         for row in memory.detectors(self.kind):
             self.detector.add(ObjectModel.from_bytes(row["data"]))
             self.trained_at[row["group_id"]] = row["n_members"]
+        self.cascades: dict[int, cv2.CascadeClassifier] = {}
+        if self.cascade:
+            for row in memory.detectors(CASCADE_KIND):
+                try:
+                    self.cascades[row["group_id"]] = load_cascade(row["data"])
+                except ParameterError:
+                    raise ParameterError(
+                        f"{memory.path}: the stored cascade of group {row['group_id']} "
+                        "cannot be read by OpenCV"
+                    ) from None
 
     def _due(self) -> list[int]:
         out = []
@@ -131,14 +225,52 @@ class ObjectLearner:
                              method=self.method, max_templates=self.max_templates)
         meta = {"templates": len(model.templates), "keypoints": model.n_keypoints}
         self.memory.put_detector(group_id, self.kind, model.to_bytes(), len(pairs), meta)
-        if self.cascade:  # HOOK: Viola–Jones cascade, see cascade_trainer()
-            train_cascade = cascade_trainer()
-            negatives = list(self._negatives.get(group_id, ())) or None
-            cascade = train_cascade([c for c, _ in pairs], [m for _, m in pairs], negatives)
-            xml = cascade.to_xml_string()
-            self.memory.put_detector(group_id, "cascade-opencv-xml", xml.encode(), len(pairs),
-                                     {"kind": "opencv cascade XML"})
+        if self.cascade:
+            self._train_cascade(group_id, pairs)
         return model
+
+    def _cascade_negatives(self, group_id: int) -> list[np.ndarray]:
+        # the thesis's negatives: the group's recent source frames with the object painted
+        # black (kept in RAM only, so none after a restart); and the fragments of the
+        # other large groups, the other objects it must not be taken for
+        negs = list(self._negatives.get(group_id, ()))
+        others = sorted((g for g in self.memory.grouper.groups_ if g.id != group_id),
+                        key=len, reverse=True)[:20]
+        for g in others:
+            negs += [c for c, _ in self.memory.fragment_images(g.id, limit=3)]
+        return negs
+
+    def _train_cascade(self, group_id: int, pairs) -> bool:
+        negatives = self._cascade_negatives(group_id)
+        if not negatives:  # nothing to tell the object from yet: try at the next training
+            return False
+        trainer = cascade_trainer()(
+            [c for c, _ in pairs], [m for _, m in pairs], negatives, **self.cascade_params
+        )
+        xml = trainer.to_xml_string()
+        meta = {"kind": "opencv cascade XML", "stages": len(trainer.stages_),
+                "weak": sum(len(st) for st, _ in trainer.stages_),
+                "training_s": round(trainer.training_time_, 1),
+                "negative_images": trainer.n_negative_images_}
+        self.memory.put_detector(group_id, CASCADE_KIND, xml.encode(), len(pairs), meta)
+        self._new_cascades[group_id] = xml
+        return True
+
+    def detect_cascades(self, image: np.ndarray) -> list[CascadeDetection]:
+        """Run every learned cascade over a frame: ``cv2.CascadeClassifier`` (scale step
+        1.1, 3 neighbours), keeping each object's best window (the highest final-stage
+        score), since an object is in a frame at most once."""
+        if not self.cascades:
+            return []
+        g = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY) if image.ndim == 3 else image
+        out = []
+        for gid, cc in self.cascades.items():
+            boxes, _, weights = cc.detectMultiScale3(g, 1.1, 3, outputRejectLevels=True)
+            boxes = np.asarray(boxes).reshape(-1, 4)
+            if len(boxes):
+                best = int(np.argmax(np.asarray(weights).ravel()))
+                out.append(CascadeDetection(gid, tuple(int(v) for v in boxes[best])))
+        return out
 
     def step(self, image: np.ndarray, image_id: str, source: str | None = None) -> StepResult:
         """Process one frame (detect, extract, group, learn) as one memory step."""
@@ -146,6 +278,7 @@ class ObjectLearner:
 
         t0 = time.perf_counter()
         dets = self.detector.detect(image) if len(self.detector) else []
+        cdets = self.detect_cascades(image)
         t1 = time.perf_counter()
         frags = extract_objects(image, self.p, config=self.config)
         t2 = time.perf_counter()
@@ -161,9 +294,17 @@ class ObjectLearner:
             for d in dets:
                 self.memory.add_observation(
                     "detection",
-                    {"group_id": d.label, "bbox": list(d.bbox), "inliers": d.inliers},
+                    {"group_id": d.label, "bbox": list(d.bbox), "inliers": d.inliers,
+                     "detector": "keypoints"},
                     image_id,
                 )
+            for c in cdets:
+                self.memory.add_observation(
+                    "detection",
+                    {"group_id": c.label, "bbox": list(c.bbox), "detector": "cascade"},
+                    image_id,
+                )
+            self._new_cascades = {}
             for gid in self._due():
                 model = self.train_group(gid)
                 new_models.append(model)
@@ -172,9 +313,11 @@ class ObjectLearner:
             self.trained_at[m.label] = len(self.memory.grouper.group(m.label))
             if m.templates:
                 self.detector.add(m)
+        for gid, xml in self._new_cascades.items():
+            self.cascades[gid] = load_cascade(xml)
         t3 = time.perf_counter()
         return StepResult(image_id, len(frags), gids, dets, [m.label for m in new_models],
-                          (t1 - t0) * 1000, (t2 - t1) * 1000, (t3 - t2) * 1000)
+                          (t1 - t0) * 1000, (t2 - t1) * 1000, (t3 - t2) * 1000, cdets)
 
 
 def write_gallery(memory: Memory, out_dir, max_thumbs: int = 24, min_members: int = 1,
@@ -187,13 +330,13 @@ def write_gallery(memory: Memory, out_dir, max_thumbs: int = 24, min_members: in
     import html
     from pathlib import Path
 
-    import cv2
-
     from .visualize import save_png
 
     out = Path(out_dir)
     (out / "groups").mkdir(parents=True, exist_ok=True)
-    dets = {d["group_id"]: d for d in memory.detectors()}
+    dets: dict[int, list[dict]] = {}
+    for d in memory.detectors():
+        dets.setdefault(d["group_id"], []).append(d)
     rows = []
     groups = [g for g in memory.groups() if g["n_members"] >= min_members]
     for g in groups:
@@ -209,12 +352,17 @@ def write_gallery(memory: Memory, out_dir, max_thumbs: int = 24, min_members: in
             name = f"groups/g{g['id']}_{k:03d}.png"
             save_png(out / name, c)
             thumbs.append(f'<img src="{name}">')
-        d = dets.get(g["id"])
-        det = "—"
-        if d is not None:
+        lines = []
+        for d in dets.get(g["id"], []):
             meta = d["meta"] or {}
-            det = (f"{html.escape(d['kind'])}: {meta.get('templates', '?')} templates, "
-                   f"{meta.get('keypoints', '?')} keypoints (from {d['n_members']})")
+            if d["kind"] == CASCADE_KIND:
+                what = (f"{meta.get('stages', '?')} stages, {meta.get('weak', '?')} stumps, "
+                        f"{meta.get('training_s', '?')} s")
+            else:
+                what = (f"{meta.get('templates', '?')} templates, "
+                        f"{meta.get('keypoints', '?')} keypoints")
+            lines.append(f"{html.escape(d['kind'])}: {what} (from {d['n_members']})")
+        det = "<br>".join(lines) or "—"
         label = html.escape(g["label"]) if g["label"] else ""
         rows.append(f"<tr><td><b>#{g['id']}</b> {label}<br>{g['n_members']} fragment(s)"
                     f"<br><small>{det}</small></td><td>{''.join(thumbs)}</td></tr>")
@@ -227,7 +375,7 @@ td img {{ margin: 2px; border: 1px solid #999; background: #000; }}
 </style></head><body>
 <h1>{html.escape(title)}</h1>
 <p>{memory.n_steps} learning step(s), {len(memory.groups())} group(s)
-({len(groups)} shown, largest first), {len(dets)} detector(s). Memory:
+({len(groups)} shown, largest first), {len(dets)} with a detector. Memory:
 <code>{html.escape(str(memory.path))}</code></p>
 <table>{''.join(rows)}</table></body></html>
 """

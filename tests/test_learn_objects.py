@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 from objects_support import STREAM, scene, view
 
-from curiosa.learning import ObjectLearner, write_gallery
+from curiosa.errors import ParameterError
+from curiosa.learning import ObjectLearner, load_cascade, write_gallery
 from curiosa.memory import Memory
 from curiosa.scenes import compose
 
@@ -131,24 +132,63 @@ def test_cli_errors(tmp_path):
     assert "objects" in run("bench", "--help").stdout
 
 
-def test_cascade_hook_is_called_with_fragments_and_negatives(tmp_path, frames, monkeypatch):
-    import curiosa.learning as learning
+#: a small cascade: a few stages from few positives (seconds, not minutes, per group)
+SMALL_CASCADE = {"n_positives": 300, "n_stages": 6, "max_features": 3000,
+                 "max_training_time": None}
 
-    calls = []
 
-    class FakeCascade:
-        def to_xml_string(self):
-            return "<opencv_storage/>"
+def _plain_view(obj: int, angle: int, seed: int):
+    rng = np.random.default_rng(seed)
+    bg = np.full((240, 320, 3), (150, 140, 130), np.uint8)
+    bg = np.clip(bg + rng.normal(0, 4, bg.shape), 0, 255).astype(np.uint8)
+    return compose(bg, np.zeros((240, 320), bool), [(obj, *view(obj, angle))], rng, [110])
 
-    def fake_train(fragments, masks, negatives, **params):
-        calls.append((len(fragments), len(masks), len(negatives or [])))
-        return FakeCascade()
 
-    monkeypatch.setattr(learning, "cascade_trainer", lambda: fake_train)
-    with Memory(tmp_path / "c.mem") as mem:
-        learner = ObjectLearner(mem, min_members=3, cascade=True)
-        for fid, img, _ in frames[:3]:
+def test_cascades_learned_in_the_loop_find_a_held_out_view(tmp_path, frames):
+    path = tmp_path / "c.mem"
+    with Memory(path) as mem:
+        learner = ObjectLearner(mem, min_members=3, retrain_growth=10, cascade=True,
+                                cascade_params=SMALL_CASCADE)
+        for fid, img, _ in frames:
             learner.step(img, fid)
-        assert calls and calls[0][0] == calls[0][1] == 3 and calls[0][2] == 3
-        kinds = {d["kind"] for d in mem.detectors()}
-        assert kinds == {"keypoints-sift", "cascade-opencv-xml"}
+        g1, g19 = _group_of(mem, "obj01_000"), _group_of(mem, "obj19_000")
+        assert {g1, g19} <= set(learner.cascades)
+        stored = {(d["group_id"], d["kind"]): d for d in mem.detectors()}
+        meta = stored[(g1, "cascade-opencv-xml")]["meta"]
+        assert meta["stages"] >= 1 and meta["weak"] >= meta["stages"]
+        assert (g1, "keypoints-sift") in stored
+        page = write_gallery(mem, tmp_path / "gallery")
+    assert "cascade-opencv-xml" in (tmp_path / "gallery" / "index.html").read_text()
+    assert page.endswith("index.html")
+    # reopened: the cascades come back from the memory and run on every frame
+    with Memory(path) as mem:
+        learner = ObjectLearner(mem, min_members=3, cascade=True, cascade_params=SMALL_CASCADE)
+        assert set(learner.cascades) >= {g1, g19}
+        s = _plain_view(1, 60, seed=3)  # a view never shown
+        res = learner.step(s.image, "held_out")
+        x, y, w, h = s.objects[0].bbox
+        hits = [c for c in res.cascade_detections if c.label == g1
+                and x <= c.center[0] <= x + w and y <= c.center[1] <= y + h]
+        assert hits
+        obs = [o["data"] for o in mem.observations("detection") if o["image_id"] == "held_out"]
+        assert any(o["detector"] == "cascade" and o["group_id"] == g1 for o in obs)
+
+
+def test_cascade_errors_name_the_problem(tmp_path, frames):
+    with Memory(tmp_path / "e.mem") as mem:
+        with pytest.raises(ParameterError, match="cascade_params"):
+            ObjectLearner(mem, cascade=True, cascade_params={"n_stagez": 3})
+        with pytest.raises(ParameterError, match="min_hit_rate"):
+            ObjectLearner(mem, cascade=True, cascade_params={"min_hit_rate": 2.0})
+        learner = ObjectLearner(mem, min_members=1)
+        learner.step(frames[0][1], frames[0][0])
+        gid = _group_of(mem, frames[0][0])
+        with mem.step():
+            mem.put_detector(gid, "cascade-opencv-xml", b"<opencv_storage>broken", 1)
+    with Memory(tmp_path / "e.mem") as mem:
+        with pytest.raises(ParameterError, match=f"cascade of group {gid}"):
+            ObjectLearner(mem, cascade=True)
+        # without cascades the memory still opens and recognises what it learned
+        assert len(ObjectLearner(mem, min_members=1).detector) == 1
+    with pytest.raises(ParameterError, match="cv2.CascadeClassifier"):
+        load_cascade("not xml at all")

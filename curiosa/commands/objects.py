@@ -71,9 +71,10 @@ def learn_objects_command(
                                                    "frames.")] = None,
     budget_ms: Annotated[float, typer.Option(help="Per-frame time budget of direct "
                                              "detection (ms).")] = 33.0,
-    cascade: Annotated[bool, typer.Option(help="Also train a Viola-Jones cascade per group "
-                                          "(needs curiosa.detectors.cascade; slow).")
-                       ] = False,
+    cascade: Annotated[bool, typer.Option(help="Also train a Viola-Jones cascade for every "
+                                          "group that gets a detector (up to about a "
+                                          "minute each) and run the learned cascades on "
+                                          "every frame.")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
 ) -> None:
     """Learn objects on-line from images, a video or a camera (thesis Fig. 9).
@@ -143,9 +144,9 @@ def _learn(mem, memory, images, video, camera, out, min_members, method, p, conf
                 continue
             res = learner.step(img, fid, source)
             done += 1
-            n_det += len(res.detections)
+            n_det += len(res.detections) + len(res.cascade_detections)
             bar.set_postfix(groups=len(mem.grouper), detectors=len(learner.detector),
-                            seen=n_det)
+                            cascades=len(learner.cascades), seen=n_det)
             if max_frames is not None and done >= max_frames:
                 break
     except KeyboardInterrupt:
@@ -155,7 +156,9 @@ def _learn(mem, memory, images, video, camera, out, min_members, method, p, conf
     page = write_gallery(mem, out_dir, min_members=min(2, min_members))
     typer.echo(
         f"{done} new frame(s) ({skipped} already in memory), {len(mem.grouper)} group(s), "
-        f"{len(learner.detector)} object detector(s), {n_det} detection(s); "
+        f"{len(learner.detector)} object detector(s)"
+        + (f", {len(learner.cascades)} cascade(s)" if cascade else "")
+        + f", {n_det} detection(s); "
         f"memory {memory}; gallery {page}"
     )
 
