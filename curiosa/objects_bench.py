@@ -400,15 +400,22 @@ def _gallery(path: Path, grouper, labels, det_pair, tests, n_groups=8, per_group
     cv2.imwrite(str(path), cv2.cvtColor(img, cv2.COLOR_RGB2BGR))
 
 
-def run_objects_bench(coil, backgrounds, n_objects: int = 20, n_scale: int = 50,
-                      seed: int = 0, config: str = "robot-mbd", p: float = 0.4,
-                      out="bench/results", min_members: int = 5, n_negatives: int = 100,
-                      methods=("sift", "lite", "orb"), progress: bool = True) -> dict:
-    """Run the whole benchmark; write ``objects.md``, ``objects.json`` and
-    ``objects_gallery.png`` to ``out``; return the results (with a ``summary`` line)."""
-    t_start = time.perf_counter()
+def bench_scenes(coil, backgrounds, n_objects: int = 20, seed: int = 0,
+                 n_negatives: int = 100) -> tuple:
+    """The scenes of the benchmark (see the module docstring), the same for a seed.
+
+    Returns
+    -------
+    views : callable
+        ``views(obj, angle)`` -> (crop, mask) of a COIL view (cached).
+    learned, pool : list of int
+        The learned objects (in learning order) and the distractor pool.
+    learn_scenes, tests : list of (Scene, int or None)
+        Learning scenes and test scenes with their target (None: no learned object).
+    bg_test : list
+        The test backgrounds.
+    """
     rng = np.random.default_rng(seed)
-    cv2.setRNGSeed(seed)  # RANSAC; FLANN's randomised trees
     views = _Views(coil)
     bgs = []
     for root in backgrounds:
@@ -431,6 +438,19 @@ def run_objects_bench(coil, backgrounds, n_objects: int = 20, n_scale: int = 50,
     for _ in range(n_negatives):
         tests.append((_scene(views, bg_test[int(rng.integers(len(bg_test)))], None, 0, pool,
                              rng), None))
+    return views, learned, pool, learn_scenes, tests, bg_test
+
+
+def run_objects_bench(coil, backgrounds, n_objects: int = 20, n_scale: int = 50,
+                      seed: int = 0, config: str = "robot-mbd", p: float = 0.4,
+                      out="bench/results", min_members: int = 5, n_negatives: int = 100,
+                      methods=("sift", "lite", "orb"), progress: bool = True) -> dict:
+    """Run the whole benchmark; write ``objects.md``, ``objects.json`` and
+    ``objects_gallery.png`` to ``out``; return the results (with a ``summary`` line)."""
+    t_start = time.perf_counter()
+    cv2.setRNGSeed(seed)  # RANSAC; FLANN's randomised trees
+    views, learned, pool, learn_scenes, tests, bg_test = bench_scenes(
+        coil, backgrounds, n_objects, seed, n_negatives)
     results: dict = {
         "protocol": {
             "seed": seed, "learned_objects": learned, "learn_views": LEARN_ANGLES,
