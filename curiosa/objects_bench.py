@@ -45,7 +45,8 @@ Measures
   settings (fewer detections): the frame's keypoints computed on a 0.75x frame, and
   descriptors sampled one octave coarser than their keypoints
   (``train_object(coarse=True)``); for "lite" also its cheapest
-  setting (the 500 strongest frame keypoints, spread over the frame; 16 FLANN checks).
+  setting (the 500 strongest frame keypoints, spread over the frame), and that setting
+  with FLANN's kd-trees at 16 checks instead of lite's inverted-file index.
   In budget mode, index lookups and verifications not started by the deadline are
   skipped (each object's first candidate and the first chunk of lookups excepted, see
   ``KeypointDetector(guarantee_first=True)``), so a frame overruns by at most those.
@@ -308,10 +309,11 @@ def _scale_test(views, n_scale, pool_objs, bg_test, rng, methods, progress) -> d
             ("sift, frame x0.75", "sift", {"frame_scale": 0.75}, {}),  # 0.75x frame
             ("sift, coarse descriptors", "sift", {}, {"coarse": True}),  # sampled 1 octave up
         ]
-    if "lite" in methods:  # the 500 strongest frame keypoints (spread), 16 FLANN checks
+    if "lite" in methods:  # the 500 strongest frame keypoints (spread); also with FLANN
         at = [v[0] for v in variants].index("lite") + 1
-        variants[at:at] = [("lite, 500 keypoints, 16 checks", "lite",
-                            {"frame_features": 500, "checks": 16}, {})]
+        variants[at:at] = [("lite, 500 keypoints", "lite", {"frame_features": 500}, {}),
+                           ("lite, 500 keypoints, FLANN 16 checks", "lite",
+                            {"frame_features": 500, "checks": 16, "index": "flann"}, {})]
     out["variants"] = [name for name, _, _, _ in variants]
     try:
         dets = {}

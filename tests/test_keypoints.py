@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from objects_support import HELD_OUT, LEARN, OBJ_IDS, background, scene, view
@@ -359,3 +361,223 @@ def test_budget_stops_index_lookups_and_frame_descriptors_come_strongest_first(s
     resp = {(round(k.pt[0], 3), round(k.pt[1], 3)): k.response for k in kps}
     r = [resp[(round(float(x), 3), round(float(y), 3))] for x, y in pts[:50, :2]]
     assert r == sorted(r, reverse=True)
+
+
+# -- inverted-file index, numba kernels (issue 4: the frame budget) -----------------------
+
+
+def _brute_knn(X, Q, k):
+    d = ((Q[:, None, :].astype(np.float64) - X[None].astype(np.float64)) ** 2).sum(axis=2)
+    idx = np.argsort(d, axis=1, kind="stable")[:, :k]
+    return idx, np.take_along_axis(d, idx, axis=1)
+
+
+def test_ivf_index_probing_every_list_is_an_exact_search():
+    from curiosa.detectors.keypoints import _IVFIndex
+
+    rng = np.random.default_rng(0)
+    centres = rng.normal(0, 80, (100, 64))  # clustered, as descriptors of object views are
+    X = (centres[rng.integers(0, 100, 3000)] + rng.normal(0, 25, (3000, 64))).astype(np.float32)
+    Q = np.vstack([X[:40] + rng.normal(0, 3, (40, 64)),
+                   centres[:40] + rng.normal(0, 25, (40, 64))]).astype(np.float32)
+    ref_i, ref_d = _brute_knn(X, Q, 6)
+    for dims in (None, -1):  # all dimensions / half of them in the int8 codes
+        # every list probed, enough candidates re-ranked on the floats: exact
+        ix = _IVFIndex(X, probes=10_000, code_dims=dims, extra=100)
+        idx, dist = ix.knnSearch(Q, 6)
+        assert idx.dtype == np.int32 and dist.dtype == np.float32 and idx.shape == (80, 6)
+        np.testing.assert_array_equal(idx[:40, 0], np.arange(40))  # the perturbed originals
+        np.testing.assert_array_equal(idx, ref_i)
+        np.testing.assert_allclose(dist, ref_d, rtol=1e-4)  # squared L2, nearest first
+    # deterministic: the same data give the same index and answers
+    a = _IVFIndex(X, probes=4).knnSearch(Q, 6)
+    b = _IVFIndex(X, probes=4).knnSearch(Q, 6)
+    np.testing.assert_array_equal(a[0], b[0])
+
+
+def test_ivf_index_with_few_descriptors_pads_like_flann():
+    from curiosa.detectors.keypoints import _IVFIndex
+
+    rng = np.random.default_rng(1)
+    X = rng.normal(0, 1, (3, 8)).astype(np.float32)
+    idx, dist = _IVFIndex(X, probes=1).knnSearch(X[:2], 5)
+    assert idx.shape == (2, 5)
+    np.testing.assert_array_equal(idx[:, 0], [0, 1])
+    # a query sees only its probed list: missing neighbours are -1 at infinite distance
+    assert np.all((idx >= 0) == np.isfinite(dist))
+    assert np.all(np.diff(np.where(np.isfinite(dist), dist, 1e30), axis=1) >= 0)
+
+
+def test_approximate_ivf_finds_most_true_nearest_neighbours():
+    from curiosa.detectors.keypoints import _IVFIndex
+
+    rng = np.random.default_rng(2)
+    centres = rng.normal(0, 80, (200, 64))
+    X = (centres[rng.integers(0, 200, 8000)] + rng.normal(0, 25, (8000, 64))).astype(np.float32)
+    Q = (X[rng.choice(8000, 300, replace=False)] + rng.normal(0, 10, (300, 64))).astype(
+        np.float32)
+    ref_i, _ = _brute_knn(X, Q, 1)
+    idx, _ = _IVFIndex(X).knnSearch(Q, 6)
+    assert (idx[:, 0] == ref_i[:, 0]).mean() > 0.8
+
+
+def test_index_option_defaults_and_validation(lite, sift):
+    assert lite.index == "auto" and lite._index_kind() == "ivf"
+    assert sift._index_kind() == "flann"
+    lite._build_index()
+    sift._build_index()
+    from curiosa.detectors.keypoints import _IVFIndex
+
+    assert isinstance(lite._index, _IVFIndex)
+    assert not isinstance(sift._index, _IVFIndex)
+    with pytest.raises(ParameterError):
+        KeypointDetector("orb", index="ivf")
+    with pytest.raises(ParameterError):
+        KeypointDetector("lite", index="hnsw")
+    with pytest.raises(ParameterError):
+        KeypointDetector("lite", probes=0)
+
+
+def test_lite_with_flann_index_and_sift_with_ivf_still_detect(lite, sift):
+    s = scene(16, 10, 19, 0, seed=2)
+    for base, index in ((lite, "flann"), (sift, "ivf")):
+        det = KeypointDetector(base.method, budget_ms=None, threads=1, index=index)
+        for m in base.models.values():
+            det.add(m)
+        assert any(d.label == 16 for d in det.detect(s.image)), (base.method, index)
+        det.close()
+
+
+def _pose_cluster_reference(tid, src_attr, dst_attr, n_templates):
+    """The numpy implementation the numba one replaced (kept as the specification)."""
+    from curiosa.detectors.keypoints import _N_ROT, _ROT_BIN
+
+    n = len(tid)
+    rot = (dst_attr[:, 0] - src_attr[:, 0]) % 360.0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        lsc = np.log2(dst_attr[:, 1] / src_attr[:, 1])
+    known = np.isfinite(rot) & np.isfinite(lsc)
+    rot = np.where(known, rot, 0.0)
+    lsc = np.clip(np.where(known, lsc, 0.0), -7.9, 7.9)
+    best_count = np.zeros(n_templates, np.int64)
+    best_grid = np.full(n_templates, -1, np.int64)
+    best_cell = np.full(n_templates, -1, np.int64)
+    keys = []
+    for dr in (0.0, 0.5):
+        rb = np.floor(rot / _ROT_BIN + dr).astype(np.int64) % _N_ROT
+        for ds in (0.0, 0.5):
+            sb = np.floor(lsc + 8.0 + ds).astype(np.int64)
+            k = (tid * _N_ROT + rb) * 17 + sb
+            cells, cnt = np.unique(k, return_counts=True)
+            t_of = cells // (_N_ROT * 17)
+            order = np.lexsort((-cnt, t_of))
+            head = order[np.r_[True, t_of[order][1:] != t_of[order][:-1]]]
+            better = head[cnt[head] > best_count[t_of[head]]]
+            best_count[t_of[better]] = cnt[better]
+            best_grid[t_of[better]] = len(keys)
+            best_cell[t_of[better]] = cells[better]
+            keys.append(k)
+    keep = np.zeros(n, bool)
+    for g, k in enumerate(keys):
+        keep |= (best_grid[tid] == g) & (k == best_cell[tid])
+    return keep | ~known
+
+
+def test_pose_cluster_kernel_equals_the_numpy_reference():
+    from curiosa.detectors.keypoints import _pose_cluster
+
+    rng = np.random.default_rng(3)
+    for trial in range(300):
+        n, T = int(rng.integers(1, 200)), int(rng.integers(1, 30))
+        tid = rng.integers(0, T, n).astype(np.int64)
+        src = np.column_stack([rng.uniform(0, 360, n), rng.uniform(1, 10, n)]).astype(np.float32)
+        dst = src.copy()
+        dst[:, 0] = (src[:, 0] + rng.choice([0, 30, 95], n) + rng.normal(0, 8, n)) % 360
+        dst[:, 1] = src[:, 1] * rng.choice([0.5, 1, 2], n) * np.exp(rng.normal(0, 0.2, n))
+        if trial % 3 == 0:  # votes on cell borders and ties
+            dst[:, 0] = np.round(dst[:, 0] / 15) * 15
+            dst[:, 1] = src[:, 1] * 2.0 ** (np.round(np.log2(dst[:, 1] / src[:, 1]) * 2) / 2)
+        if trial % 5 == 0:
+            src[rng.random(n) < 0.1] = np.nan
+        np.testing.assert_array_equal(_pose_cluster(tid, src, dst, T),
+                                      _pose_cluster_reference(tid, src, dst, T))
+
+
+def test_fast_atan2_bins_within_a_third_of_a_degree():
+    from curiosa.detectors.keypoints import _atan2_bins
+
+    rng = np.random.default_rng(4)
+    for x, y in [(1.0, 0.0), (0.0, 1.0), (-1.0, 0.0), (0.0, -1.0), (1.0, 1.0), (-2.0, -1e-6)]:
+        ref = math.degrees(math.atan2(y, x)) % 360.0
+        got = _atan2_bins(np.float32(y), np.float32(x)) * 10.0
+        assert 0.0 <= got <= 360.0
+        assert abs((got - ref + 180.0) % 360.0 - 180.0) < 0.3, (x, y, got, ref)
+    for x, y in rng.normal(0, 1, (200, 2)).astype(np.float32):
+        ref = math.degrees(math.atan2(y, x)) % 360.0
+        got = _atan2_bins(y, x) * 10.0
+        assert abs((got - ref + 180.0) % 360.0 - 180.0) < 0.3
+
+
+def test_lite_describes_keypoints_at_the_border_and_keeps_their_order():
+    from curiosa.detectors.keypoints import LiteFeatures
+
+    g = background(1)[0][..., 1]
+    ext = LiteFeatures(3000)
+    kps, desc = ext.detect_and_compute(np.ascontiguousarray(g))
+    assert len(kps) == len(desc) > 100 and np.isfinite(desc).all()
+    np.testing.assert_allclose(np.linalg.norm(desc, axis=1), 512.0, rtol=1e-3)
+    h, w = g.shape
+    near = (kps[:, 0] < 8) | (kps[:, 1] < 8) | (kps[:, 0] > w - 9) | (kps[:, 1] > h - 9)
+    assert near.any()  # their sampling discs reach past the edge: the edge repeats
+    # keypoints come strongest first (several orientations of one keypoint in a row)
+    K, _ = ext._extrema(g.astype(np.float32) * np.float32(1.0 / 255.0))  # as it does
+    by_contrast = K[np.argsort(-K[:, 3], kind="stable")]
+    rank = {(float(x), float(y), float(z)): i for i, (x, y, z) in
+            enumerate(by_contrast[:, :3].tolist())}
+    r = [rank[(float(x), float(y), float(z))] for x, y, z in kps[:, [0, 1, 3]].tolist()]
+    assert r == sorted(r) and len(set(r)) > 0.8 * len(r)
+
+
+def _ratio_reference(idx, dist, idx_obj, idx_tmpl, idx_known, allowed, ratio, strict, sq):
+    """The numpy ratio test the numba kernel replaced (kept as the specification)."""
+    valid = idx >= 0
+    idx = np.where(valid, idx, 0)
+    dist = np.where(valid, dist.astype(np.float64), np.inf)
+    if sq:
+        dist = np.sqrt(np.maximum(dist, 0.0))
+    obj = np.where(valid, idx_obj[idx], -1)
+    diff = obj[:, :, None] != obj[:, None, :]
+    d_other = np.where(diff, dist[:, None, :], np.inf).min(axis=2)
+    kth = np.where(np.isfinite(dist), dist, -np.inf).max(axis=1, keepdims=True)
+    no_other = np.isinf(d_other)
+    d_other = np.where(no_other, kth, d_other)
+    r = np.where(idx_known[idx] & ~no_other, ratio, strict)
+    ok = valid & (dist < r * d_other) & allowed[idx]
+    rows, cols = np.nonzero(ok)
+    tid = idx_tmpl[idx[rows, cols]]
+    _, first = np.unique(rows.astype(np.int64) * (idx_tmpl.max() + 1) + tid, return_index=True)
+    return rows[first], cols[first], tid[first]
+
+
+def test_ratio_matches_kernel_equals_the_numpy_reference():
+    from curiosa.detectors.keypoints import _ratio_matches
+
+    rng = np.random.default_rng(5)
+    n_index = 400
+    idx_obj = rng.integers(0, 6, n_index).astype(np.int64)
+    idx_tmpl = (idx_obj * 3 + rng.integers(0, 3, n_index)).astype(np.int64)
+    idx_known = rng.random(n_index) > 0.1
+    for trial in range(60):
+        nq, k = int(rng.integers(1, 80)), int(rng.integers(2, 7))
+        idx = rng.integers(0, n_index, (nq, k)).astype(np.int32)
+        idx[rng.random((nq, k)) < 0.05] = -1
+        dist = np.sort(rng.uniform(0, 1e4, (nq, k)), axis=1).astype(np.float32)
+        if trial % 4 == 0:  # one object's views only: no competitor among the k
+            idx = np.where(idx >= 0, np.flatnonzero(idx_obj == 2)[idx % 10], -1).astype(np.int32)
+        allowed = np.ones(n_index, bool) if trial % 2 else np.isin(idx_obj, [1, 2, 4])
+        sq = trial % 3 != 0
+        got = _ratio_matches(idx, dist, idx_obj, idx_tmpl, idx_known, allowed, 0.95, 0.85, sq)
+        ref = _ratio_reference(idx, dist, idx_obj, idx_tmpl, idx_known, allowed, 0.95, 0.85,
+                               sq)
+        for g, r in zip(got, ref, strict=True):
+            np.testing.assert_array_equal(g, r)

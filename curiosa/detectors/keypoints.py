@@ -47,6 +47,7 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import cv2
+import numba
 import numpy as np
 
 from ..errors import ParameterError
@@ -143,7 +144,9 @@ def _detect_compute(ext, g: np.ndarray, mask, coarse: bool):
 # same fine scales (sigma 0.8-1.6 px) by the same DoG extrema but on the frame's own grid,
 # and describes every keypoint from a fixed grid of samples (SURF's sums of rotated
 # gradients and of their absolute values, 4 x 4 cells x 4 = 64 values), so the cost per
-# keypoint does not grow with its scale and everything is a handful of vectorised calls.
+# keypoint does not grow with its scale. The per-pixel and per-keypoint loops (extrema and
+# their refinement, orientation histograms, descriptor cells) are numba kernels; the image
+# work (Gaussian blurs, |DoG|, 3 x 3 maxima, bilinear sampling) is OpenCV's.
 
 _LITE_SIGMA0 = 0.8  # scale of the finest layer (px); SIFT's upsampled octave starts there
 _LITE_SAMPLES = 12  # descriptor samples per side (3 per cell); 16 cost more, found no more
@@ -182,7 +185,242 @@ def _lite_tables():
 
 
 _LITE = _lite_tables()
-_NB3 = np.array([(dy, dx) for dy in (-1, 0, 1) for dx in (-1, 0, 1)])  # 3 x 3 offsets
+
+
+def _axis_cells():
+    """For each of the descriptor's sample rows (or columns): the two cell rows it feeds
+    and their bilinear weights (the second weight zero when it feeds one)."""
+    ns = _LITE_SAMPLES
+    w = np.clip(1 - np.abs((np.arange(ns) + 0.5) / (ns / 4) - 0.5 - np.arange(4)[:, None]), 0, 1)
+    cells, wts = np.zeros((ns, 2), np.int64), np.zeros((ns, 2), np.float32)
+    for a in range(ns):
+        (nz,) = np.nonzero(w[:, a] > 0)
+        cells[a, : len(nz)], wts[a, : len(nz)] = nz, w[nz, a]
+    return cells, wts
+
+
+_LITE_AXIS_CELL, _LITE_AXIS_W = _axis_cells()
+_KER3 = np.ones((3, 3), np.uint8)
+_LITE_DGRID = ((np.arange(-1, _LITE_SAMPLES + 1) + 0.5) / (_LITE_SAMPLES / 4) - 2).astype(
+    np.float32)  # descriptor sample grid (cell units), one-sample border
+_LITE_OGRID = np.ascontiguousarray(_LITE[3][1, : _LITE_ORI + 2])  # orientation grid (radii)
+_LITE_OW = np.ascontiguousarray(_LITE[5].reshape(_LITE_ORI, _LITE_ORI))
+_LITE_GAUSS = np.exp(-(_LITE_DGRID[1:-1, None] ** 2 + _LITE_DGRID[None, 1:-1] ** 2) / 8.0).astype(
+    np.float32)  # descriptor sample weights (sigma: half the window, as SIFT's)
+
+# -- numba kernels of "lite" (compiled on first use and cached on disk) -----------------
+
+@numba.njit(cache=True, nogil=True)
+def _lite_extrema(G, A, M, first, last, thr0, contrast, edge):
+    """Refined DoG extrema of the Gaussian stack ``G`` (n, h, w) on layers first..last;
+    ``A``: the absolute DoG stack, ``|G[j + 1] - G[j]|``, ``M``: its 3 x 3 maxima.
+
+    A candidate is a pixel whose |DoG| exceeds ``thr0`` and is >= its 26 neighbours' (in
+    scale and space; a maximum or minimum of the DoG but for rare sign changes next to
+    it); one Newton step of Lowe's sub-pixel, sub-scale fit follows, then SIFT's contrast
+    and edge tests. Returns (m, 5) float32 rows: x, y, scale offset (layers), |contrast|,
+    layer; in row-major scan order, layer after layer.
+    """
+    _, h, w = G.shape
+    out = np.empty((max(16, (h * w) // 8), 5), np.float32)
+    flag = np.zeros(w, np.bool_)
+    m = 0
+    e1 = (edge + 1.0) ** 2
+    for i in range(first, last + 1):
+        for y in range(4, h - 4):
+            # candidates of the row without branches (vectorised), then each one refined
+            for x in range(4, w - 4):
+                v = A[i, y, x]
+                flag[x] = (v > thr0) & (v >= max(max(M[i - 1, y, x], M[i, y, x]), M[i + 1, y, x]))
+            for x in range(4, w - 4):
+                if not flag[x]:
+                    continue
+                c = G[i + 1, y, x] - G[i, y, x]
+                # DoG values: d0 at layer i, dm below, dp above
+                d0c = np.float64(c)
+                d0l = np.float64(G[i + 1, y, x - 1] - G[i, y, x - 1])
+                d0r = np.float64(G[i + 1, y, x + 1] - G[i, y, x + 1])
+                d0u = np.float64(G[i + 1, y - 1, x] - G[i, y - 1, x])
+                d0d = np.float64(G[i + 1, y + 1, x] - G[i, y + 1, x])
+                d0ul = np.float64(G[i + 1, y - 1, x - 1] - G[i, y - 1, x - 1])
+                d0ur = np.float64(G[i + 1, y - 1, x + 1] - G[i, y - 1, x + 1])
+                d0dl = np.float64(G[i + 1, y + 1, x - 1] - G[i, y + 1, x - 1])
+                d0dr = np.float64(G[i + 1, y + 1, x + 1] - G[i, y + 1, x + 1])
+                dmc = np.float64(G[i, y, x] - G[i - 1, y, x])
+                dml = np.float64(G[i, y, x - 1] - G[i - 1, y, x - 1])
+                dmr = np.float64(G[i, y, x + 1] - G[i - 1, y, x + 1])
+                dmu = np.float64(G[i, y - 1, x] - G[i - 1, y - 1, x])
+                dmd = np.float64(G[i, y + 1, x] - G[i - 1, y + 1, x])
+                dpc = np.float64(G[i + 2, y, x] - G[i + 1, y, x])
+                dpl = np.float64(G[i + 2, y, x - 1] - G[i + 1, y, x - 1])
+                dpr = np.float64(G[i + 2, y, x + 1] - G[i + 1, y, x + 1])
+                dpu = np.float64(G[i + 2, y - 1, x] - G[i + 1, y - 1, x])
+                dpd = np.float64(G[i + 2, y + 1, x] - G[i + 1, y + 1, x])
+                dx = (d0r - d0l) * 0.5
+                dy = (d0d - d0u) * 0.5
+                ds = (dpc - dmc) * 0.5
+                dxx = d0r + d0l - 2 * d0c
+                dyy = d0d + d0u - 2 * d0c
+                dss = dpc + dmc - 2 * d0c
+                dxy = (d0dr - d0dl - d0ur + d0ul) * 0.25
+                dxs = (dpr - dpl - dmr + dml) * 0.25
+                dys = (dpd - dpu - dmd + dmu) * 0.25
+                c00 = dyy * dss - dys * dys
+                c01 = dxs * dys - dxy * dss
+                c02 = dxy * dys - dxs * dyy
+                c11 = dxx * dss - dxs * dxs
+                c12 = dxy * dxs - dxx * dys
+                c22 = dxx * dyy - dxy * dxy
+                det3 = dxx * c00 + dxy * c01 + dxs * c02
+                if not abs(det3) > 1e-12:
+                    continue
+                inv = 1.0 / det3
+                ox = -(c00 * dx + c01 * dy + c02 * ds) * inv
+                oy = -(c01 * dx + c11 * dy + c12 * ds) * inv
+                os_ = -(c02 * dx + c12 * dy + c22 * ds) * inv
+                if not (abs(ox) < 1 and abs(oy) < 1 and abs(os_) < 1):
+                    continue
+                contr = d0c + 0.5 * (dx * ox + dy * oy + ds * os_)
+                if not abs(contr) * 2 >= contrast:
+                    continue
+                tr = dxx + dyy
+                det2 = dxx * dyy - dxy * dxy
+                if not (det2 > 0 and tr * tr * edge < e1 * det2):
+                    continue
+                if m == out.shape[0]:
+                    bigger = np.empty((2 * m, 5), np.float32)
+                    bigger[:m] = out
+                    out = bigger
+                out[m, 0] = x + min(max(ox, -0.5), 0.5)
+                out[m, 1] = y + min(max(oy, -0.5), 0.5)
+                out[m, 2] = min(max(os_, -0.5), 0.5)
+                out[m, 3] = abs(contr)
+                out[m, 4] = i
+                m += 1
+    return out[:m]
+
+
+@numba.njit(cache=True, nogil=True, fastmath=True)
+def _grid_maps(x0, y0, ca, sa, grid):
+    """``cv2.remap`` maps of a square grid per keypoint: (x0 + ca u - sa v,
+    y0 + sa u + ca v) for u = grid[c], v = grid[r], row-major, one row per keypoint."""
+    n = len(x0)
+    ng = len(grid)
+    mx = np.empty((n, ng * ng), np.float32)
+    my = np.empty((n, ng * ng), np.float32)
+    for k in range(n):
+        for r in range(ng):
+            v = grid[r]
+            xr = x0[k] - sa[k] * v
+            yr = y0[k] + ca[k] * v
+            for c in range(ng):
+                u = grid[c]
+                mx[k, r * ng + c] = xr + ca[k] * u
+                my[k, r * ng + c] = yr + sa[k] * u
+    return mx, my
+
+
+@numba.njit(cache=True, nogil=True, fastmath=True, inline="always")
+def _atan2_bins(y, x):
+    """atan2(y, x) in units of 10 degrees (the histogram's bins), in [0, 36], by OpenCV's
+    fastAtan2 polynomial (within 0.3 degrees; what ``cv2.cartToPolar`` uses)."""
+    ax = abs(x)
+    ay = abs(y)
+    if ax >= ay:
+        c = ay / (ax + np.float32(1e-10))
+        c2 = c * c
+        a = (((np.float32(-0.04432655554792128) * c2 + np.float32(0.1555786518463281)) * c2
+              + np.float32(-0.3258083974640975)) * c2 + np.float32(0.9997878412794807)) * c
+    else:
+        c = ax / (ay + np.float32(1e-10))
+        c2 = c * c
+        a = np.float32(0.5 * math.pi) - (
+            ((np.float32(-0.04432655554792128) * c2 + np.float32(0.1555786518463281)) * c2
+             + np.float32(-0.3258083974640975)) * c2 + np.float32(0.9997878412794807)) * c
+    if x < 0:
+        a = np.float32(math.pi) - a
+    if y < 0:
+        a = np.float32(2.0 * math.pi) - a
+    return a * np.float32(36.0 / (2.0 * math.pi))
+
+
+@numba.njit(cache=True, nogil=True, fastmath=True)
+def _lite_orientation_hist(smp, weight):
+    """36-bin gradient-orientation histograms (SIFT's, before smoothing) from each
+    keypoint's (ng, ng) disc samples (one-sample border for the gradients)."""
+    n, ng, _ = smp.shape
+    hist = np.zeros((n, 36), np.float32)
+    for k in range(n):
+        for r in range(ng - 2):
+            for c in range(ng - 2):
+                wt = weight[r, c]
+                if wt == 0.0:
+                    continue
+                gx = smp[k, r + 1, c + 2] - smp[k, r + 1, c]
+                gy = smp[k, r + 2, c + 1] - smp[k, r, c + 1]
+                mag = math.sqrt(gx * gx + gy * gy) * wt
+                bf = _atan2_bins(gy, gx)
+                b0 = min(int(bf), 35)
+                w1 = mag * (bf - b0)
+                hist[k, b0 % 36] += mag - w1
+                hist[k, (b0 + 1) % 36] += w1
+    return hist
+
+
+@numba.njit(cache=True, nogil=True, fastmath=True)
+def _lite_descriptors(smp, cell, cell_w, gauss):
+    """64-d SURF-like descriptors from each keypoint's (ng, ng) grid of samples (rotated
+    with it): sums of the gradients along its axes (du, dv) and of their absolute values
+    over 4 x 4 cells; ``cell``, ``cell_w``: the two cells (and bilinear weights) each
+    sample row or column feeds; ``gauss``: the samples' weights. Not normalised."""
+    n, ng, _ = smp.shape
+    ni = ng - 2
+    out = np.zeros((n, 64), np.float32)
+    acc = np.zeros((4, 16), np.float32)
+    for k in range(n):
+        acc[:] = 0.0
+        for r in range(ni):
+            r0 = cell[r, 0] * 4
+            r1 = cell[r, 1] * 4
+            w0 = cell_w[r, 0]
+            w1 = cell_w[r, 1]
+            for c in range(ni):
+                g = gauss[r, c]
+                du = (smp[k, r + 1, c + 2] - smp[k, r + 1, c]) * g
+                dv = (smp[k, r + 2, c + 1] - smp[k, r, c + 1]) * g
+                adu = abs(du)
+                adv = abs(dv)
+                c0 = cell[c, 0]
+                c1 = cell[c, 1]
+                for q, wt in ((r0 + c0, w0 * cell_w[c, 0]), (r0 + c1, w0 * cell_w[c, 1]),
+                              (r1 + c0, w1 * cell_w[c, 0]), (r1 + c1, w1 * cell_w[c, 1])):
+                    acc[0, q] += wt * du
+                    acc[1, q] += wt * dv
+                    acc[2, q] += wt * adu
+                    acc[3, q] += wt * adv
+        for j in range(4):
+            for q in range(16):
+                out[k, j * 16 + q] = acc[j, q]
+    return out
+
+
+def _remap_by_layer(layers, mx, my, bounds):
+    """Bilinear samples at (mx, my), rows bounds[u]:bounds[u + 1] from ``layers[u]``;
+    beyond a layer's edge its border pixels repeat."""
+    out = np.empty_like(mx)
+    for u in range(len(layers)):
+        a, b = int(bounds[u]), int(bounds[u + 1])
+        if b > a:
+            out[a:b] = cv2.remap(layers[u], mx[a:b], my[a:b], cv2.INTER_LINEAR,
+                                 borderMode=cv2.BORDER_REPLICATE)
+    return out
+
+
+def _blur(src: np.ndarray, sigma: float, dst: np.ndarray | None = None) -> np.ndarray:
+    """Gaussian blur truncated at 3 sigma (OpenCV's float kernels reach 4 sigma: a third
+    more taps for tails of 0.3 %, a change of DoG values below 1e-3)."""
+    ks = 2 * math.ceil(3.0 * sigma) + 1
+    return cv2.GaussianBlur(src, (ks, ks), sigma, dst=dst)
 
 
 class LiteFeatures:
@@ -215,19 +453,22 @@ class LiteFeatures:
         self.edge = float(edge)
 
     def _stacks(self, img: np.ndarray):
-        """Gaussian stacks: (resolution, sigmas, images, layers searched for extrema).
+        """Gaussian stacks: (resolution, sigmas, images (n, h, w), layers searched).
 
         The first stack, at full resolution, spans two octaves (sigma 0.8 -> 6.4, seven
         images shared by both); each later one is one octave at half the resolution.
         """
         k = math.sqrt(2.0)  # two layers per octave (SIFT_LAYERS)
-        g = cv2.GaussianBlur(img, (0, 0), math.sqrt(_LITE_SIGMA0**2 - 0.25))  # camera: 0.5
+        g = _blur(img, math.sqrt(_LITE_SIGMA0**2 - 0.25))  # camera: 0.5
         res, sb, n_oct = 1.0, _LITE_SIGMA0, 2
         while min(g.shape) >= 16:
-            gs, sig = [g], [sb]
-            for i in range(1, 2 * n_oct + 3):
+            n = 2 * n_oct + 3
+            gs = np.empty((n, *g.shape), np.float32)
+            gs[0] = g
+            sig = [sb]
+            for i in range(1, n):
                 sig.append(sb * k**i)
-                gs.append(cv2.GaussianBlur(gs[-1], (0, 0), math.sqrt(sig[-1] ** 2 - sig[-2] ** 2)))
+                _blur(gs[i - 1], math.sqrt(sig[-1] ** 2 - sig[-2] ** 2), gs[i])
             yield res, sig, gs, range(1, 2 * n_oct + 1)
             g = np.ascontiguousarray(gs[2 * n_oct][::2, ::2])
             sb, res, n_oct = sig[2 * n_oct] / 2, res / 2, 1
@@ -243,60 +484,7 @@ class LiteFeatures:
         desc : (n, 64) float32 or None
         """
         img = g.astype(np.float32) * np.float32(1.0 / 255.0)
-        thr0 = 0.25 * self.contrast  # SIFT's pre-test: 0.5 * contrast / layers
-        ker = np.ones((3, 3), np.uint8)
-        found, layers = [], []
-        for res, sig, gs, ext in self._stacks(img):
-            # a maximum or minimum of the DoG among its 26 neighbours is, but for rare
-            # sign changes next to it, a maximum of its absolute value: half the work
-            ad = [cv2.absdiff(gs[j + 1], gs[j]) for j in range(len(gs) - 1)]
-            mx = [cv2.dilate(a, ker) for a in ad]
-            h, w = gs[0].shape
-            for i in ext:
-                c = cv2.bitwise_and(
-                    cv2.compare(ad[i], cv2.max(cv2.max(mx[i - 1], mx[i]), mx[i + 1]), cv2.CMP_GE),
-                    cv2.compare(ad[i], thr0, cv2.CMP_GT),
-                )
-                c[:4], c[-4:], c[:, :4], c[:, -4:] = 0, 0, 0, 0
-                nz = cv2.findNonZero(c)
-                if nz is None:
-                    continue
-                xy = nz.reshape(-1, 2)
-                flat = (xy[:, 1] * w + xy[:, 0])[:, None] + (_NB3[:, 0] * w + _NB3[:, 1])[None]
-                # 3 x 3 x 3 DoG neighbourhoods from the four Gaussian images around layer i
-                gg = [gs[j].ravel()[flat] for j in range(i - 1, i + 3)]
-                dm, d0, dp = gg[1] - gg[0], gg[2] - gg[1], gg[3] - gg[2]
-                v = d0[:, 4]
-                dx, dy = (d0[:, 5] - d0[:, 3]) * 0.5, (d0[:, 7] - d0[:, 1]) * 0.5
-                ds = (dp[:, 4] - dm[:, 4]) * 0.5
-                dxx, dyy = d0[:, 5] + d0[:, 3] - 2 * v, d0[:, 7] + d0[:, 1] - 2 * v
-                dss = dp[:, 4] + dm[:, 4] - 2 * v
-                dxy = (d0[:, 8] - d0[:, 6] - d0[:, 2] + d0[:, 0]) * 0.25
-                dxs = (dp[:, 5] - dp[:, 3] - dm[:, 5] + dm[:, 3]) * 0.25
-                dys = (dp[:, 7] - dp[:, 1] - dm[:, 7] + dm[:, 1]) * 0.25
-                # one Newton step of Lowe's sub-pixel, sub-scale fit (3 x 3 solve by cofactors)
-                c00, c01, c02 = dyy * dss - dys * dys, dxs * dys - dxy * dss, dxy * dys - dxs * dyy
-                c11, c12, c22 = dxx * dss - dxs * dxs, dxy * dxs - dxx * dys, dxx * dyy - dxy * dxy
-                det3 = dxx * c00 + dxy * c01 + dxs * c02
-                ok = np.abs(det3) > 1e-12
-                inv = np.where(ok, 1.0 / np.where(ok, det3, 1.0), 0.0)
-                ox = -(c00 * dx + c01 * dy + c02 * ds) * inv
-                oy = -(c01 * dx + c11 * dy + c12 * ds) * inv
-                os_ = -(c02 * dx + c12 * dy + c22 * ds) * inv
-                contr = v + 0.5 * (dx * ox + dy * oy + ds * os_)
-                tr, det2 = dxx + dyy, dxx * dyy - dxy * dxy
-                ok &= (np.abs(ox) < 1) & (np.abs(oy) < 1) & (np.abs(os_) < 1)
-                ok &= np.abs(contr) * 2 >= self.contrast  # SIFT: |contrast| * layers
-                ok &= (det2 > 0) & (tr * tr * self.edge < (self.edge + 1) ** 2 * det2)
-                if not ok.any():
-                    continue
-                xs = xy[ok, 0] + np.clip(ox[ok], -0.5, 0.5)
-                ys = xy[ok, 1] + np.clip(oy[ok], -0.5, 0.5)
-                s = sig[i] * 2.0 ** (np.clip(os_[ok], -0.5, 0.5) / 2)
-                found.append(np.column_stack([xs / res, ys / res, 2 * s / res, np.abs(contr[ok]),
-                                              np.full(len(xs), len(layers)), s, xs, ys]))
-                layers.append(gs[i])
-        K = np.vstack(found).astype(np.float32) if found else np.zeros((0, 8), np.float32)
+        K, layers = self._extrema(img)
         if mask is not None and len(K):
             xi = np.clip(K[:, 0].round().astype(np.int64), 0, mask.shape[1] - 1)
             yi = np.clip(K[:, 1].round().astype(np.int64), 0, mask.shape[0] - 1)
@@ -320,63 +508,76 @@ class LiteFeatures:
             return np.zeros((0, 4), np.float32), None
         return self._describe(K, layers)
 
+    def _extrema(self, img: np.ndarray):
+        """Refined DoG extrema of a [0, 1] float32 image (:func:`_lite_extrema`).
+
+        Returns (n, 8) float32 rows (x, y, size in image pixels, |contrast|, index in
+        ``layers``, sigma, x, y in the layer's pixels) and the Gaussian layers they lie in.
+        """
+        thr0 = 0.25 * self.contrast  # SIFT's pre-test: 0.5 * contrast / layers
+        found, layers = [], []
+        for res, sig, gs, ext in self._stacks(img):
+            ad = np.empty((len(gs) - 1, *gs.shape[1:]), np.float32)
+            mx = np.empty_like(ad)
+            for j in range(len(gs) - 1):
+                cv2.absdiff(gs[j + 1], gs[j], dst=ad[j])
+                cv2.dilate(ad[j], _KER3, dst=mx[j])
+            E = _lite_extrema(gs, ad, mx, ext.start, ext.stop - 1, thr0, self.contrast,
+                              self.edge)
+            if not len(E):
+                continue
+            li = E[:, 4].astype(np.int64)
+            s = np.asarray(sig, np.float64)[li] * 2.0 ** (E[:, 2] / 2)
+            used = np.unique(li)
+            remap = np.full(len(sig), -1, np.int64)
+            remap[used] = np.arange(len(layers), len(layers) + len(used))
+            layers.extend(gs[u] for u in used)
+            # found per layer (as the layer order of ``layers``), row-major in each
+            by_layer = np.argsort(li, kind="stable")
+            E, s, li = E[by_layer], s[by_layer], li[by_layer]
+            found.append(np.column_stack([E[:, 0] / res, E[:, 1] / res, 2 * s / res, E[:, 3],
+                                          remap[li], s, E[:, 0], E[:, 1]]))
+        K = np.vstack(found).astype(np.float32) if found else np.zeros((0, 8), np.float32)
+        return K, layers
+
     def _describe(self, K: np.ndarray, layers: list[np.ndarray]):
-        dbx, dby, pool, obx, oby, ow, smooth = _LITE
-        # the Gaussian layers used, one above the other in one image: one remap samples all
-        used = np.unique(K[:, 4].astype(np.int64))
-        atlas = np.zeros((sum(layers[u].shape[0] + 2 for u in used),
-                          max(layers[u].shape[1] for u in used) + 2), np.float32)
-        box = np.zeros((len(layers), 4), np.float32)  # x0, y0, x1, y1 of each layer
-        y = 0
-        for u in used:
-            hh, ww = layers[u].shape
-            atlas[y + 1 : y + 1 + hh, 1 : 1 + ww] = layers[u]
-            box[u] = (1, y + 1, ww, y + hh)
-            y += hh + 2
+        smooth = _LITE[6]
+        # keypoints grouped by layer (one remap per layer), their order restored at the end
         lay = K[:, 4].astype(np.int64)
-        sig, x0, y0 = K[:, 5], K[:, 6] + 1, K[:, 7] + box[lay, 1]
-
-        def sample(xs, ys, rows):
-            # clamped to the keypoint's own layer: samples beyond the image's edge repeat
-            # it (no gradient) rather than read the neighbouring layer in the atlas
-            b = box[lay[rows]]
-            xs = np.clip(xs, b[:, :1], b[:, 2:3])
-            ys = np.clip(ys, b[:, 1:2], b[:, 3:4])
-            return cv2.remap(atlas, xs, ys, cv2.INTER_LINEAR)
-
-        n, no = len(K), _LITE_ORI
-        rad = 4.5 * sig
-        smp = sample(np.column_stack([x0, rad]) @ obx, np.column_stack([y0, rad]) @ oby,
-                     slice(None)).reshape(n, no + 2, no + 2)
-        gx = (smp[:, 1:-1, 2:] - smp[:, 1:-1, :-2]).reshape(n, -1)
-        gy = (smp[:, 2:, 1:-1] - smp[:, :-2, 1:-1]).reshape(n, -1)
-        mag, ang = cv2.cartToPolar(gx, gy)
-        mag *= ow[None]
-        bf = ang * np.float32(36 / (2 * np.pi))
-        b0 = bf.astype(np.int32)
-        w1 = mag * (bf - b0)
-        base = (np.arange(n, dtype=np.int32) * 36)[:, None]
-        hist = np.bincount((base + b0 % 36).ravel(), (mag - w1).ravel(), n * 36)
-        hist += np.bincount((base + (b0 + 1) % 36).ravel(), w1.ravel(), n * 36)
-        hs = hist.reshape(n, 36).astype(np.float32) @ smooth
+        perm = np.argsort(lay, kind="stable")
+        Kp, lp = K[perm], lay[perm]
+        nl = np.arange(len(layers) + 1)
+        sig = Kp[:, 5].astype(np.float32)
+        x0 = np.ascontiguousarray(Kp[:, 6], np.float32)
+        y0 = np.ascontiguousarray(Kp[:, 7], np.float32)
+        n, no = len(Kp), _LITE_ORI + 2
+        mx, my = _grid_maps(x0, y0, (4.5 * sig).astype(np.float32), np.zeros(n, np.float32),
+                            _LITE_OGRID)
+        smp = _remap_by_layer(layers, mx, my, np.searchsorted(lp, nl))
+        hist = _lite_orientation_hist(smp.reshape(n, no, no), _LITE_OW)
+        hs = hist @ smooth
         left, right = np.roll(hs, 1, 1), np.roll(hs, -1, 1)
         peak = (hs > left) & (hs > right) & (hs >= 0.8 * hs.max(axis=1, keepdims=True))
-        pk, pb = np.nonzero(peak)  # keypoint order kept
+        pk, pb = np.nonzero(peak)
         lv, cv, rv = left[pk, pb], hs[pk, pb], right[pk, pb]
         den = lv - 2 * cv + rv
         safe = np.abs(den) > 1e-12
         frac = np.where(safe, 0.5 * (lv - rv) / np.where(safe, den, 1.0), 0.0)
         theta = ((pb + frac) * (2 * np.pi / 36)).astype(np.float32)  # image axes, y down
         hw = 3.0 * sig[pk]  # SIFT's cell width: 3 sigma
-        hc, hsn = hw * np.cos(theta), hw * np.sin(theta)
-        nk, ns = len(pk), _LITE_SAMPLES
-        smp = sample(np.column_stack([x0[pk], hc, hsn]) @ dbx,
-                     np.column_stack([y0[pk], hsn, hc]) @ dby, pk).reshape(nk, ns + 2, ns + 2)
-        du = (smp[:, 1:-1, 2:] - smp[:, 1:-1, :-2]).reshape(nk, -1)  # along the keypoint's axes
-        dv = (smp[:, 2:, 1:-1] - smp[:, :-2, 1:-1]).reshape(nk, -1)
-        desc = np.hstack([du @ pool, dv @ pool, np.abs(du) @ pool, np.abs(dv) @ pool])
+        hc = (hw * np.cos(theta)).astype(np.float32)
+        hsn = (hw * np.sin(theta)).astype(np.float32)
+        nd = _LITE_SAMPLES + 2
+        mx, my = _grid_maps(x0[pk], y0[pk], hc, hsn, _LITE_DGRID)
+        smp = _remap_by_layer(layers, mx, my, np.searchsorted(lp[pk], nl))
+        desc = _lite_descriptors(smp.reshape(len(pk), nd, nd), _LITE_AXIS_CELL, _LITE_AXIS_W,
+                                 _LITE_GAUSS)
         desc *= 512.0 / (np.linalg.norm(desc, axis=1, keepdims=True) + 1e-7)
-        kps = np.column_stack([K[pk, 0], K[pk, 1], np.degrees(theta) % 360.0, K[pk, 2]])
+        # back to the keypoints' order (then the orientations' bins)
+        o = np.lexsort((pb, perm[pk]))
+        kk = perm[pk[o]]
+        kps = np.column_stack([K[kk, 0], K[kk, 1], np.degrees(theta[o]) % 360.0, K[kk, 2]])
+        desc = desc[o]
         return kps.astype(np.float32), np.ascontiguousarray(desc, np.float32)
 
 
@@ -709,6 +910,190 @@ class DetectionStats:
     queries_skipped: int = 0
 
 
+# fast-math without "no infs / no NaNs": the k best distances start at infinity
+_SAFE_FASTMATH = {"nsz", "arcp", "contract", "afn", "reassoc"}
+
+
+@numba.njit(cache=True, nogil=True, fastmath=_SAFE_FASTMATH)
+def _ivf_scan(Qq, Q, Xq, X, ids, offs, cdist, c2, n_probe, k, kq):
+    """k nearest neighbours of each row of Q among the members of its ``n_probe`` lists
+    of smallest ``cdist + c2`` (its squared distances to the lists' centroids, less
+    its squared norm: ``-2 q.c`` and ``|c|^2``).
+
+    Candidates are ranked on int8 codes (``Qq``, ``Xq``: a quarter of the memory
+    traffic of float32), the ``kq`` best by code distance are re-ranked on the float
+    vectors. The lists are visited in turn, each with all the queries that probe it, so
+    that every list is read from memory once per call. Returns (nq, k) int32 indices
+    (-1: fewer found) and float32 squared L2 distances (inf), nearest first, as
+    FLANN's ``knnSearch``.
+    """
+    nq, d = Q.shape
+    dc = Xq.shape[1]
+    n_lists = cdist.shape[1]
+    n_probe = min(n_probe, n_lists)
+    # 1. the n_probe nearest centroids of every query (insertion into a short list)
+    pl = np.empty((nq, n_probe), np.int64)
+    pd = np.empty(n_probe, np.float32)
+    for q in range(nq):
+        n_p = 0
+        for c in range(n_lists):
+            v = cdist[q, c] + c2[c]
+            if n_p < n_probe or v < pd[n_probe - 1]:
+                pos = n_p if n_p < n_probe else n_probe - 1
+                while pos > 0 and pd[pos - 1] > v:
+                    pd[pos] = pd[pos - 1]
+                    pl[q, pos] = pl[q, pos - 1]
+                    pos -= 1
+                pd[pos] = v
+                pl[q, pos] = c
+                if n_p < n_probe:
+                    n_p += 1
+    # 2. the queries of every list
+    cnt = np.zeros(n_lists + 1, np.int64)
+    for q in range(nq):
+        for p in range(n_probe):
+            cnt[pl[q, p] + 1] += 1
+    for c in range(n_lists):
+        cnt[c + 1] += cnt[c]
+    fill = cnt[:-1].copy()
+    qs = np.empty(nq * n_probe, np.int64)
+    for q in range(nq):
+        for p in range(n_probe):
+            c = pl[q, p]
+            qs[fill[c]] = q
+            fill[c] += 1
+    # 3. list by list: code distances, the kq best per query
+    ci = np.zeros((nq, kq), np.int64)
+    cd = np.zeros((nq, kq), np.float32)
+    n_c = np.zeros(nq, np.int64)
+    for c in range(n_lists):
+        a0, a1 = offs[c], offs[c + 1]
+        for t_ in range(cnt[c], cnt[c + 1]):
+            q = qs[t_]
+            qrow = Qq[q]
+            nc = n_c[q]
+            worst = cd[q, kq - 1] if nc == kq else np.float32(np.inf)
+            for m in range(a0, a1):
+                xrow = Xq[m]
+                # in float32 (exact: integers below 2^24), 8 or 16 to a vector; numba
+                # widens integer arithmetic to 64 bits
+                acc = np.float32(0.0)
+                for j in range(dc):
+                    t = np.float32(qrow[j]) - np.float32(xrow[j])
+                    acc += t * t
+                sc = acc
+                if nc < kq or sc < worst:
+                    pos = nc if nc < kq else kq - 1
+                    while pos > 0 and cd[q, pos - 1] > sc:
+                        cd[q, pos] = cd[q, pos - 1]
+                        ci[q, pos] = ci[q, pos - 1]
+                        pos -= 1
+                    cd[q, pos] = sc
+                    ci[q, pos] = m
+                    if nc < kq:
+                        nc += 1
+                    if nc == kq:
+                        worst = cd[q, kq - 1]
+            n_c[q] = nc
+    # 4. re-ranked on the float vectors
+    I = np.full((nq, k), -1, np.int32)
+    D = np.full((nq, k), np.inf, np.float32)
+    for q in range(nq):
+        bd = D[q]
+        bi = I[q]
+        for r in range(n_c[q]):
+            m = ci[q, r]
+            s = np.float32(0.0)
+            for j in range(d):
+                t = Q[q, j] - X[m, j]
+                s += t * t
+            if s < bd[k - 1]:
+                pos = k - 1
+                while pos > 0 and bd[pos - 1] > s:
+                    bd[pos] = bd[pos - 1]
+                    bi[pos] = bi[pos - 1]
+                    pos -= 1
+                bd[pos] = s
+                bi[pos] = ids[m]
+    return I, D
+
+
+class _IVFIndex:
+    """Inverted-file nearest-neighbour index (float descriptors, L2).
+
+    The descriptors are clustered by k-means (deterministic: seeded, on a subsample)
+    into about ``2.5 sqrt(n)`` lists; a query is compared with the members of its
+    ``probes`` nearest lists (:func:`_ivf_scan`) on int8 codes of its leading
+    ``code_dims`` principal components (default: half the dimensions; None: all), and
+    the ``k + extra`` nearest by code are re-ranked on the float descriptors. Against
+    FLANN's randomised kd-trees ("lite", 50 objects, 43,000 descriptors, 4 trees and 16
+    checks) it takes about two thirds of the time and finds far more of the true nearest
+    neighbours, which the ratio test against the nearest *other object* needs: 85 % of
+    an exact search's ratio-test matches instead of 44 %, and a quarter of the spurious
+    ones.
+    """
+
+    def __init__(self, data: np.ndarray, probes: int = 4, n_lists: int | None = None,
+                 iterations: int = 6, seed: int = 0, code_dims: int | None = -1,
+                 extra: int = 2):
+        X = np.ascontiguousarray(data, np.float32)
+        n = len(X)
+        C = int(n_lists) if n_lists else max(1, int(round(2.5 * math.sqrt(n))))
+        C = min(C, n)
+        rng = np.random.default_rng(seed)
+        train = X if n <= 48 * C else X[np.sort(rng.choice(n, 48 * C, replace=False))]
+        cen = train[np.sort(rng.choice(len(train), C, replace=False))].copy()
+        for _ in range(iterations):
+            a = self._nearest(train, cen)
+            cnt = np.bincount(a, minlength=C)
+            sums = np.zeros_like(cen)
+            np.add.at(sums, a, train)
+            nz = cnt > 0
+            cen[nz] = sums[nz] / cnt[nz, None]
+        a = self._nearest(X, cen)
+        order = np.argsort(a, kind="stable")
+        self.centroids = cen
+        self._c2 = np.ascontiguousarray((cen * cen).sum(axis=1), np.float32)
+        self._neg2c = np.ascontiguousarray(-2.0 * cen.T, np.float32)
+        self.offsets = np.r_[0, np.cumsum(np.bincount(a, minlength=C))].astype(np.int64)
+        self.ids = order.astype(np.int32)
+        self.data = np.ascontiguousarray(X[order])
+        if code_dims == -1:
+            code_dims = max(1, X.shape[1] // 2)
+        if code_dims is not None and code_dims < X.shape[1]:
+            # codes of the leading principal components (distances then approximate)
+            self.mean = X.mean(axis=0)
+            _, _, vt = np.linalg.svd(X[:: max(1, n // 20000)] - self.mean, full_matrices=False)
+            self.rot = np.ascontiguousarray(vt[:code_dims].T, np.float32)
+        else:
+            self.mean, self.rot = None, None
+        Y = self._project(X)
+        self.scale = np.float32(127.0 / max(float(np.abs(Y).max()), 1e-12))
+        self.codes = self._quantise(self._project(self.data))
+        self.probes = max(1, min(int(probes), C))
+        self.extra = int(extra)  # candidates re-ranked beyond k
+
+    @staticmethod
+    def _nearest(X, cen, chunk: int = 8192):
+        """Index of each row's nearest centroid (in chunks: bounded memory)."""
+        c2, out = (cen * cen).sum(axis=1), np.empty(len(X), np.int64)
+        for a in range(0, len(X), chunk):
+            out[a : a + chunk] = (c2[None] - 2.0 * (X[a : a + chunk] @ cen.T)).argmin(axis=1)
+        return out
+
+    def _project(self, X):
+        return X if self.rot is None else (X - self.mean) @ self.rot
+
+    def _quantise(self, X):
+        return np.clip(np.rint(X * self.scale), -127, 127).astype(np.int8)
+
+    def knnSearch(self, q, k, params=None):  # noqa: N802 - FLANN's name
+        q = np.ascontiguousarray(q, np.float32)
+        d = q @ self._neg2c  # -2 q.c (the scan adds |c|^2)
+        return _ivf_scan(self._quantise(self._project(q)), q, self.codes, self.data, self.ids,
+                         self.offsets, d, self._c2, self.probes, int(k), int(k) + self.extra)
+
+
 def _template_attrs(t: Template) -> np.ndarray:
     """(n, 2) orientation and size of a template's keypoints (NaN when not stored)."""
     if t.angles is None or t.scales is None or len(t.angles) != len(t.points):
@@ -746,6 +1131,46 @@ _ROT_BIN = 30.0
 _N_ROT = 12
 
 
+@numba.njit(cache=True, nogil=True)
+def _best_pose_cells(keys, tid, n_templates, per_template):
+    """Mask of the matches in their template's most voted cell: ``keys`` (grids, n) are
+    cell keys (``template * per_template + cell``) of every match on each grid; a grid's
+    best cell of a template is its most voted one (the smallest key on ties), and a
+    later grid replaces an earlier one's only with strictly more votes."""
+    n_grids, n = keys.shape
+    best_count = np.zeros(n_templates, np.int64)
+    best_grid = np.full(n_templates, -1, np.int64)
+    best_cell = np.full(n_templates, -1, np.int64)
+    g_count = np.zeros(n_templates, np.int64)
+    g_cell = np.zeros(n_templates, np.int64)
+    for g in range(n_grids):
+        ks = np.sort(keys[g])
+        i = 0
+        while i < n:
+            j = i
+            while j < n and ks[j] == ks[i]:
+                j += 1
+            t = ks[i] // per_template
+            if j - i > g_count[t]:
+                g_count[t] = j - i
+                g_cell[t] = ks[i]
+            i = j
+        for i in range(n):
+            t = ks[i] // per_template
+            if g_count[t] > 0:
+                if g_count[t] > best_count[t]:
+                    best_count[t] = g_count[t]
+                    best_grid[t] = g
+                    best_cell[t] = g_cell[t]
+                g_count[t] = 0
+    keep = np.zeros(n, np.bool_)
+    for i in range(n):
+        t = tid[i]
+        gb = best_grid[t]
+        keep[i] = gb >= 0 and keys[gb, i] == best_cell[t]
+    return keep
+
+
 def _pose_cluster(
     tid: np.ndarray, src_attr: np.ndarray, dst_attr: np.ndarray, n_templates: int
 ) -> np.ndarray:
@@ -766,28 +1191,17 @@ def _pose_cluster(
     known = np.isfinite(rot) & np.isfinite(lsc)
     rot = np.where(known, rot, 0.0)
     lsc = np.clip(np.where(known, lsc, 0.0), -7.9, 7.9)
-    # per template: the most voted cell over the four grids (first grid wins ties)
-    best_count = np.zeros(n_templates, np.int64)
-    best_grid = np.full(n_templates, -1, np.int64)
-    best_cell = np.full(n_templates, -1, np.int64)
-    keys = []
+    # per template: the most voted cell over the four grids (first grid wins ties; within
+    # a grid, the smallest cell key), see :func:`_best_pose_cells`
+    keys = np.empty((4, n), np.int64)
+    g = 0
     for dr in (0.0, 0.5):
         rb = np.floor(rot / _ROT_BIN + dr).astype(np.int64) % _N_ROT
         for ds in (0.0, 0.5):
             sb = np.floor(lsc + 8.0 + ds).astype(np.int64)  # 0..16
-            k = (tid * _N_ROT + rb) * 17 + sb
-            cells, cnt = np.unique(k, return_counts=True)
-            t_of = cells // (_N_ROT * 17)
-            order = np.lexsort((-cnt, t_of))  # by template, most votes first
-            head = order[np.r_[True, t_of[order][1:] != t_of[order][:-1]]]
-            better = head[cnt[head] > best_count[t_of[head]]]
-            best_count[t_of[better]] = cnt[better]
-            best_grid[t_of[better]] = len(keys)
-            best_cell[t_of[better]] = cells[better]
-            keys.append(k)
-    keep = np.zeros(n, bool)
-    for g, k in enumerate(keys):
-        keep |= (best_grid[tid] == g) & (k == best_cell[tid])
+            keys[g] = (tid * _N_ROT + rb) * 17 + sb
+            g += 1
+    keep = _best_pose_cells(keys, np.asarray(tid, np.int64), int(n_templates), _N_ROT * 17)
     return keep | ~known
 
 
@@ -829,6 +1243,79 @@ def _plausible(
     return ix >= 0.5 * (x1 - x0) * (y1 - y0)
 
 
+@numba.njit(cache=True, nogil=True)
+def _ratio_matches(idx, dist, idx_obj, idx_tmpl, idx_known, allowed, ratio, strict, sqrt_dist):
+    """Ratio-test matches of an index search: (rows, cols, templates) of the kept
+    neighbours, one per (frame descriptor, template) (its nearest), by row then template.
+
+    ``idx``, ``dist``: (n, k) neighbours (-1: none) and distances (squared L2 when
+    ``sqrt_dist``), nearest first. A neighbour is kept when it is nearer than ``ratio``
+    times the nearest neighbour of another object (``strict`` when none of the k is of
+    another object, the k-th distance then standing in, or when its template has no
+    keypoint attributes), and its index entry is ``allowed``.
+    """
+    nq, k = idx.shape
+    rows = np.empty(nq * k, np.int64)
+    cols = np.empty(nq * k, np.int64)
+    tids = np.empty(nq * k, np.int64)
+    d = np.empty(k, np.float64)
+    o = np.empty(k, np.int64)
+    pj = np.empty(k, np.int64)
+    pt = np.empty(k, np.int64)
+    m = 0
+    for q in range(nq):
+        kth = -np.inf
+        for j in range(k):
+            i = idx[q, j]
+            if i >= 0:
+                v = np.float64(dist[q, j])
+                d[j] = math.sqrt(max(v, 0.0)) if sqrt_dist else v
+                o[j] = idx_obj[i]
+                if d[j] < np.inf and d[j] > kth:
+                    kth = d[j]
+            else:
+                d[j] = np.inf
+                o[j] = -1
+        n_p = 0
+        for j in range(k):
+            i = idx[q, j]
+            if i < 0 or not allowed[i]:
+                continue
+            other = np.inf
+            for l_ in range(k):
+                if o[l_] != o[j] and d[l_] < other:
+                    other = d[l_]
+            no_other = other == np.inf
+            if no_other:
+                other = kth
+            r = ratio if (idx_known[i] and not no_other) else strict
+            if not d[j] < r * other:
+                continue
+            t = idx_tmpl[i]
+            dup = False
+            for a in range(n_p):
+                if pt[a] == t:
+                    dup = True
+                    break
+            if dup:
+                continue
+            # insertion by template
+            pos = n_p
+            while pos > 0 and pt[pos - 1] > t:
+                pt[pos] = pt[pos - 1]
+                pj[pos] = pj[pos - 1]
+                pos -= 1
+            pt[pos] = t
+            pj[pos] = j
+            n_p += 1
+        for a in range(n_p):
+            rows[m] = q
+            cols[m] = pj[a]
+            tids[m] = pt[a]
+            m += 1
+    return rows[:m], cols[:m], tids[:m]
+
+
 class KeypointDetector:
     """Detects learned objects in frames by keypoint matching (thesis §3.5.2.1).
 
@@ -868,8 +1355,9 @@ class KeypointDetector:
         (in chunks of ``QUERY_CHUNK`` frame descriptors, strongest first) and templates
         not started by then are skipped. None = try every template.
     strategy : {"index", "templates"}, default "index"
-        ``"index"``: one approximate nearest-neighbour index (FLANN kd-trees for SIFT, LSH
-        for ORB) over the descriptors of every template; each frame descriptor is matched
+        ``"index"``: one approximate nearest-neighbour index (see ``index``: FLANN kd-trees
+        for SIFT, LSH for ORB, an inverted file for "lite") over the descriptors of every
+        template; each frame descriptor is matched
         once, the ratio test compares its nearest neighbour with the nearest one of a
         *different object* (Lowe 2004: neighbouring views of one object share points);
         matches vote for templates, which are verified (RANSAC) in order of votes.
@@ -877,7 +1365,16 @@ class KeypointDetector:
         frame (ratio test on the two nearest frame descriptors), in rounds of "most
         keypoints first". The index costs O(log) per descriptor and suits many objects.
     k, checks : int
-        Neighbours retrieved and FLANN leaf checks of the index strategy.
+        Neighbours retrieved and FLANN leaf checks (FLANN index only) of the index
+        strategy.
+    index : {"auto", "flann", "ivf"}, default "auto"
+        Nearest-neighbour index of the index strategy: FLANN (randomised kd-trees, or LSH
+        for ORB) or an inverted file (k-means lists, int8 codes re-ranked on the float
+        descriptors; float descriptors only; see :class:`_IVFIndex`), which finds many
+        more of the true nearest neighbours at the same cost. "auto": the inverted
+        file for "lite", FLANN for SIFT and ORB.
+    probes : int, default 4
+        Lists of the inverted file searched per frame descriptor.
     frame_scale : float, default 1
         Frames are resized by this factor before their keypoints are computed (points are
         mapped back). SIFT doubles the image internally first, so 0.5 costs about a
@@ -921,6 +1418,8 @@ class KeypointDetector:
         frame_scale: float = 1.0,
         geometry: str = "similarity",
         pose_check: bool = True,
+        index: str = "auto",
+        probes: int = 4,
     ) -> None:
         if method not in METHODS:
             raise ParameterError(f"unknown keypoint method {method!r}; choose one of {METHODS}")
@@ -942,6 +1441,12 @@ class KeypointDetector:
             )
         if threads < 1:
             raise ParameterError(f"threads must be >= 1, got {threads!r}")
+        if index not in ("auto", "flann", "ivf"):
+            raise ParameterError(f"index must be 'auto', 'flann' or 'ivf', got {index!r}")
+        if index == "ivf" and method == "orb":
+            raise ParameterError("index='ivf' needs float descriptors (sift or lite), not orb")
+        if probes < 1:
+            raise ParameterError(f"probes must be >= 1, got {probes!r}")
         if budget_ms is not None and budget_ms <= 0:
             raise ParameterError(f"budget_ms must be > 0 or None, got {budget_ms!r}")
         self.method = method
@@ -963,6 +1468,8 @@ class KeypointDetector:
         self.frame_scale = float(frame_scale)
         self.k = int(k)
         self.checks = int(checks)
+        self.index = index
+        self.probes = int(probes)
         self.models: dict[int, ObjectModel] = {}
         self._index = None
         self._extractor = _make_extractor(method, self.frame_features, frame=True)
@@ -1109,6 +1616,11 @@ class KeypointDetector:
         )
 
     # -- strategy "index": one nearest-neighbour index over all templates ------------------
+    def _index_kind(self) -> str:
+        if self.index == "auto":
+            return "ivf" if self.method == "lite" else "flann"
+        return self.index
+
     def _build_index(self) -> None:
         descs, obj, tmpl, pts = [], [], [], []
         self._tlist: list[tuple[int, int]] = []
@@ -1126,16 +1638,19 @@ class KeypointDetector:
             self._index = False
             return
         self._idx_data = np.ascontiguousarray(np.vstack(descs))  # flann keeps a pointer
-        if self.method != "orb":
-            params = {"algorithm": 1, "trees": 4}  # randomised kd-trees
+        if self._index_kind() == "ivf":
+            self._index = _IVFIndex(self._idx_data, probes=self.probes)
         else:
-            params = {
-                "algorithm": 6,
-                "table_number": 6,
-                "key_size": 24,
-                "multi_probe_level": 0,
-            }  # LSH for binary descriptors
-        self._index = cv2.flann_Index(self._idx_data, params)
+            if self.method != "orb":
+                params = {"algorithm": 1, "trees": 4}  # randomised kd-trees
+            else:
+                params = {
+                    "algorithm": 6,
+                    "table_number": 6,
+                    "key_size": 24,
+                    "multi_probe_level": 0,
+                }  # LSH for binary descriptors
+            self._index = cv2.flann_Index(self._idx_data, params)
         self._idx_obj = np.concatenate(obj)
         self._idx_tmpl = np.concatenate(tmpl)
         self._idx_pts = np.concatenate(pts).astype(np.float32)
@@ -1174,37 +1689,23 @@ class KeypointDetector:
         idx = np.vstack([p[0] for p in parts])
         dist = np.vstack([p[1] for p in parts])
         fpts = fpts[: len(idx)]
-        valid = idx >= 0
-        idx = np.where(valid, idx, 0)
-        dist = np.where(valid, dist.astype(np.float64), np.inf)
-        if self.method != "orb":
-            dist = np.sqrt(np.maximum(dist, 0.0))  # flann returns squared L2
-        obj = np.where(valid, self._idx_obj[idx], -1)
         # Lowe (2004): compare with the nearest neighbour from a *different object*, since
         # neighbouring views of the same object hold the same physical point. When all k
-        # neighbours are of one object, the k-th distance is a lower bound.
-        diff = obj[:, :, None] != obj[:, None, :]
-        d_other = np.where(diff, dist[:, None, :], np.inf).min(axis=2)
-        kth = np.where(np.isfinite(dist), dist, -np.inf).max(axis=1, keepdims=True)
-        no_other = np.isinf(d_other)
-        d_other = np.where(no_other, kth, d_other)
-        # The loose ratio needs a real competitor: with no other object among the k
-        # neighbours (few objects learned, or one object's many views) the k-th distance
-        # is only a same-object bound, and so are templates saved without keypoint
-        # attributes (no pose clustering): both keep the stricter ratio used before.
-        loose = self._idx_known[idx] & ~no_other
-        ratio = np.where(loose, self.ratio, min(self.ratio, LEGACY_RATIO))
-        ok = valid & (dist < ratio * d_other)
-        if labels is not None:
-            ok &= np.isin(obj, np.fromiter(labels, np.int64))
-        rows, cols = np.nonzero(ok)
+        # neighbours are of one object, the k-th distance is a lower bound. The loose
+        # ratio needs a real competitor: with no other object among the k neighbours (few
+        # objects learned, or one object's many views) the k-th distance is only a
+        # same-object bound, and so are templates saved without keypoint attributes (no
+        # pose clustering): both keep the stricter ratio used before. One match per
+        # (frame keypoint, template): the nearest. See :func:`_ratio_matches`.
+        allowed = (np.ones(len(self._idx_obj), np.bool_) if labels is None else
+                   np.isin(self._idx_obj, np.fromiter(labels, np.int64)))
+        rows, cols, tid = _ratio_matches(
+            np.ascontiguousarray(idx, np.int32), np.ascontiguousarray(dist, np.float32),
+            self._idx_obj, self._idx_tmpl, self._idx_known, allowed, self.ratio,
+            min(self.ratio, LEGACY_RATIO), self.method != "orb")
         if not len(rows):
             return []
-        tid = self._idx_tmpl[idx[rows, cols]]
-        # one match per (frame keypoint, template): the nearest (cols are sorted by distance)
-        key = rows.astype(np.int64) * len(self._tlist) + tid
-        _, first = np.unique(key, return_index=True)
-        rows, cols, tid = rows[first], cols[first], tid[first]
+        idx = np.where(idx >= 0, idx, 0)
         votes = np.bincount(tid, minlength=len(self._tlist))
         if self.pose_check:
             keep = _pose_cluster(
