@@ -1,9 +1,10 @@
 """The Bayesian classifier that turns a belief into descriptions (thesis §4.3.3.2).
 
 Classes are words; the samples of a word are the features of its interpretation X(u).
-Each word is a Gaussian with diagonal covariance (Gaussian naive Bayes) in the feature
-space (CIELAB for colours, where Euclidean distance approximates perceived difference);
-variances have a floor so that a word learned from one feature is not a needle.
+Each word is a Gaussian with diagonal covariance (Gaussian naive Bayes; full with
+``covariance="full"``) in the feature space (CIELAB for colours, where Euclidean
+distance approximates perceived difference); variances have a floor so that a word
+learned from one feature is not a needle.
 
 How impertinent features are kept from producing words (the thesis is silent; spec §9):
 
@@ -70,6 +71,12 @@ class GaussianWords:
     held_out_fallback : bool
         In :meth:`predict_held_out`, a word whose examples all come from the held-out
         observation keeps them (True) rather than being absent there.
+    covariance : {"diag", "full"}
+        Covariance of each word's Gaussian: diagonal (naive Bayes, thesis) or full, its
+        eigenvalues floored at ``var_floor`` (the floor of the diagonal case, applied
+        along the principal axes). A word whose examples lie along a line through
+        several colour regions ("cool": greens and blues) is then an elongated ellipse
+        instead of an axis-aligned box that also covers the region between them.
     """
 
     var_floor: float = 16.0
@@ -81,10 +88,13 @@ class GaussianWords:
     explain_away: bool = False
     log_margin: bool = False
     held_out_fallback: bool = True
+    covariance: str = "diag"
 
     def __post_init__(self) -> None:
         if self.explain_away and self.views != "pool":
             raise ValueError("explain_away needs views='pool'")
+        if self.covariance not in ("diag", "full"):
+            raise ValueError(f"covariance must be 'diag' or 'full', got {self.covariance!r}")
 
     def fit(self, X: np.ndarray, labels: np.ndarray, n_words: int, w: np.ndarray | None = None):
         """Estimate each word's mean and variance from the features labelled with it.
@@ -114,6 +124,14 @@ class GaussianWords:
         self.vars_ = np.maximum(var, self.var_floor)
         self.present_ = present
         self.n_words_ = n_words
+        if self.covariance == "full":
+            cov = np.empty((n_words, d, d))
+            for i in range(d):
+                for j in range(i, d):
+                    m2 = np.bincount(lk, ws * xs[:, i] * xs[:, j], minlength=n_words) / safe
+                    cov[:, i, j] = cov[:, j, i] = m2 - means[:, i] * means[:, j]
+            cov[~present] = np.eye(d) * self.var_floor
+            self._set_cov(cov)
         if self.prior == "weight":
             p = np.where(present, sw, 0.0)
             self.log_prior_ = np.log(np.maximum(p / max(p.sum(), 1e-300), 1e-300))
@@ -122,9 +140,28 @@ class GaussianWords:
         self._thr = None if self.reject is None else float(chi2.ppf(self.reject, d))
         return self
 
+    @staticmethod
+    def _floored(cov: np.ndarray, floor: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(..., d, d) covariances with their eigenvalues floored at ``floor``: the
+        floored covariances, their inverses and log-determinants."""
+        ev, vec = np.linalg.eigh(cov)
+        ev = np.maximum(ev, floor)
+        vt = np.swapaxes(vec, -1, -2)
+        return (vec * ev[..., None, :]) @ vt, (vec / ev[..., None, :]) @ vt, np.sum(
+            np.log(ev), axis=-1)
+
+    def _set_cov(self, cov: np.ndarray) -> None:
+        self.covs_, self.precs_, self.logdets_ = self._floored(cov, self.var_floor)
+        self.vars_ = np.einsum("kii->ki", self.covs_).copy()
+
     def _scores(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         X = np.asarray(X, dtype=float)
         diff = X[:, None, :] - self.means_[None, :, :]
+        if self.covariance == "full":
+            maha = np.einsum("nki,kij,nkj->nk", diff, self.precs_, diff)
+            loglik = -0.5 * (maha + self.logdets_[None]) + self.log_prior_
+            loglik[:, ~self.present_] = -np.inf
+            return loglik, maha
         maha = np.sum(diff * diff / self.vars_[None], axis=2)
         loglik = -0.5 * (maha + np.sum(np.log(self.vars_), axis=1)[None]) + self.log_prior_
         loglik[:, ~self.present_] = -np.inf
@@ -182,9 +219,16 @@ class GaussianWords:
         s1 = np.stack(
             [np.bincount(idx, ws * X[sel, j], minlength=m) for j in range(d)], axis=1
         ).reshape(q_n, n_words, d)
-        s2 = np.stack(
-            [np.bincount(idx, ws * X[sel, j] ** 2, minlength=m) for j in range(d)], axis=1
-        ).reshape(q_n, n_words, d)
+        full = self.covariance == "full"
+        if full:  # second moments x_i x_j, (d, d) per word
+            s2 = np.stack(
+                [np.bincount(idx, ws * X[sel, i] * X[sel, j], minlength=m)
+                 for i in range(d) for j in range(d)], axis=1,
+            ).reshape(q_n, n_words, d, d)
+        else:
+            s2 = np.stack(
+                [np.bincount(idx, ws * X[sel, j] ** 2, minlength=m) for j in range(d)], axis=1
+            ).reshape(q_n, n_words, d)
         t0, t1, t2 = s0.sum(axis=0)[None], s1.sum(axis=0)[None], s2.sum(axis=0)[None]
         h0, h1, h2 = t0 - s0, t1 - s1, t2 - s2  # u's examples outside q
         if self.held_out_fallback:
@@ -194,11 +238,16 @@ class GaussianWords:
             own = (h0 <= 1e-12) & (t0 > 1e-12)
             h0 = np.where(own, t0, h0)
             h1 = np.where(own[:, :, None], t1, h1)
-            h2 = np.where(own[:, :, None], t2, h2)
+            h2 = np.where(own.reshape(own.shape + (1,) * (h2.ndim - 2)), t2, h2)
         present = h0 > 1e-12
         safe = np.where(present, h0, 1.0)[:, :, None]
         mean = h1 / safe
-        var = np.maximum(h2 / safe - mean * mean, self.var_floor)
+        if full:
+            cov = h2 / safe[..., None] - mean[..., :, None] * mean[..., None, :]
+            cov[~present] = np.eye(d) * self.var_floor
+            _, prec, logdet = self._floored(cov, self.var_floor)
+        else:
+            var = np.maximum(h2 / safe - mean * mean, self.var_floor)
         if self.prior == "weight":
             p = np.where(present, h0, 0.0)
             logp = np.log(np.maximum(p / np.maximum(p.sum(axis=1, keepdims=True), 1e-300),
@@ -206,8 +255,12 @@ class GaussianWords:
         else:
             logp = np.zeros((q_n, n_words))
         diff = X[:, None, :] - mean[obs]
-        maha = np.sum(diff * diff / var[obs], axis=2)
-        ll = -0.5 * (maha + np.sum(np.log(var), axis=2)[obs]) + logp[obs]
+        if full:
+            maha = np.einsum("nki,nkij,nkj->nk", diff, prec[obs], diff)
+            ll = -0.5 * (maha + logdet[obs]) + logp[obs]
+        else:
+            maha = np.sum(diff * diff / var[obs], axis=2)
+            ll = -0.5 * (maha + np.sum(np.log(var), axis=2)[obs]) + logp[obs]
         ll[~present[obs]] = -np.inf
         best = np.argmax(ll, axis=1)
         out = np.where(np.isfinite(ll[np.arange(n), best]), best, -1)
@@ -414,6 +467,8 @@ class GaussianWords:
             "explain_away": self.explain_away,
             "log_margin": self.log_margin,
             "held_out_fallback": self.held_out_fallback,
+            "covariance": self.covariance,
+            "covs": self.covs_.tolist() if self.covariance == "full" else None,
             "fractions": None
             if getattr(self, "fractions_", None) is None
             else [float(f) for f in self.fractions_],
@@ -430,9 +485,13 @@ class GaussianWords:
     def from_dict(cls, d: dict) -> GaussianWords:
         c = cls(d["var_floor"], d["reject"], d["min_share"], d["prior"], d.get("learn", False),
                 d.get("views", "pool"), d.get("explain_away", False),
-                d.get("log_margin", False), d.get("held_out_fallback", True))
+                d.get("log_margin", False), d.get("held_out_fallback", True),
+                d.get("covariance", "diag"))
         c.means_ = np.array(d["means"], dtype=float).reshape(len(d["present"]), -1)
         c.vars_ = np.array(d["vars"], dtype=float).reshape(c.means_.shape)
+        if c.covariance == "full":
+            k, dim = c.means_.shape
+            c._set_cov(np.array(d["covs"], dtype=float).reshape(k, dim, dim))
         c.present_ = np.array(d["present"], dtype=bool)
         c.log_prior_ = np.array(d["log_prior"], dtype=float)
         c.n_words_ = len(c.present_)

@@ -25,6 +25,22 @@ Two configurations (spec §11):
   ``classifier="kernel"``, ``views="majority"`` / ``"learned"``, ``consistency``,
   ``explain_away``, ``support`` / ``useful``) but measured no better on COIL-100 (see
   ``bench/results/semantics.md``, ``curiosa bench semantics``).
+
+Warm / cool / neutral (issue 5, measured with scratch scripts, 5 x 5-fold CV, not part
+of the bench): a word covering several colour regions is one diagonal Gaussian, and the
+GA settles on one region per word (a "warm" made of yellows only, which names red
+because red is farther from the other words). With a hand-made belief (every feature to
+the temperature of the nearest colour prototype) the same classifier reaches 65 %, a
+full-covariance Gaussian 69 %, a mixture per word (hard sub-clusters, BIC) 75 %, and the
+hand-made *colour* belief with its words mapped to temperature 78 %. With the GA, a full
+covariance (``covariance="full"``) gains about 4 points over 5 GA seeds (65 against
+61 %) but loses about 2 on colour words; a mixture in the fitness is worse (53 %), and
+neither a mixture refitted on the GA's belief completed with every feature whose best
+word was said with it (61-64 %), an ensemble of 3 GA seeds (64 %) nor thresholds shrunk
+towards one pooled over words (64 %) helps (GA seed 0 unless stated). About 30 of the
+190 CV descriptions cannot be right with these tags and features (a tagged colour no
+segment shows: obj58, obj67 red, obj79 black; obj90 "red white" and obj93 "red" with the
+same neutral share; untagged red print on obj72).
 """
 
 from __future__ import annotations
@@ -76,6 +92,7 @@ LEARNER_CONFIGS: dict[str, dict] = {
         log_margin=False,
         support=0,
         useful=0.0,
+        covariance="diag",
     ),
     "default": dict(
         proximity=20.0,
@@ -95,6 +112,7 @@ LEARNER_CONFIGS: dict[str, dict] = {
         log_margin=True,
         support=0,
         useful=0.0,
+        covariance="diag",
     ),
 }
 
@@ -199,6 +217,16 @@ class WordLearner:
         on itself). Measured no better: ``support=1, useful=0.5``, colour 5 x 5-fold CV
         on the 38 COIL objects, GA seeds 0 / 3 / 4: 61.1 / 61.1 / 58.9 % against
         60.0 / 61.1 / 59.5 % without; warm / cool / neutral 62.6 % against 64.7 %.
+    covariance : {"diag", "full"}
+        Covariance of each word's Gaussian (:class:`~.classifier.GaussianWords`):
+        diagonal (Gaussian naive Bayes, both configs) or full, eigenvalues floored at
+        ``var_floor``; only with ``classifier="gaussian"``. Full lets a word spanning
+        several colour regions along a line ("cool": greens and blues) be one elongated
+        ellipse. 5 x 5-fold CV on the 38 COIL objects (measured outside the bench), GA
+        seeds 0-4: warm / cool / neutral 64.2 / 63.2 / 66.3 / 65.3 / 67.4 % (mean 65.3)
+        against 64.7 / 58.4 / 61.1 / 61.6 / 61.1 % (61.4) diagonal; but colour words,
+        seeds 0-2, 61.6 / 56.3 / 62.1 % against 60.0 / 62.1 / 63.7 %, and a fit about
+        2.5 times slower; hence off in both configs.
     uncertain : float
         Posterior below which a feature is "uncertain" (robot-to-human questions, §4.4).
     seed : int
@@ -242,6 +270,7 @@ class WordLearner:
         log_margin: bool | None = None,
         support: int | None = None,
         useful: float | None = None,
+        covariance: str | None = None,
         uncertain: float = 0.6,
         seed: int = 0,
     ) -> None:
@@ -270,6 +299,7 @@ class WordLearner:
         self.log_margin = log_margin
         self.support = support
         self.useful = useful
+        self.covariance = covariance
         self.uncertain = uncertain
         self.seed = seed
         self.observations_: list[Observation] = []
@@ -281,7 +311,7 @@ class WordLearner:
             "mutation_rate", "saturation", "patience", "proximity", "seed_weighted",
             "reject", "min_share", "var_floor", "singletons", "learn_thresholds", "shared_pool",
             "classifier", "bandwidth", "views", "score", "consistency", "explain_away",
-            "log_margin", "support", "useful", "uncertain", "seed",
+            "log_margin", "support", "useful", "covariance", "uncertain", "seed",
         ]
         return {k: getattr(self, k) for k in keys}
 
@@ -294,7 +324,7 @@ class WordLearner:
         for k in (
             "seed_weighted", "min_share", "var_floor", "singletons", "learn_thresholds",
             "shared_pool", "classifier", "bandwidth", "views", "score",
-            "consistency", "explain_away", "log_margin", "support", "useful",
+            "consistency", "explain_away", "log_margin", "support", "useful", "covariance",
         ):
             if getattr(self, k) is not None:
                 p[k] = getattr(self, k)
@@ -320,6 +350,12 @@ class WordLearner:
             raise ParameterError(f"support must be an integer >= 0, got {p['support']!r}")
         if not 0.0 <= p["useful"] <= 1.0:
             raise ParameterError(f"useful must be in [0, 1], got {p['useful']!r}")
+        if p["covariance"] not in ("diag", "full"):
+            raise ParameterError(
+                f"covariance must be 'diag' or 'full', got {p['covariance']!r}"
+            )
+        if p["covariance"] == "full" and p["classifier"] != "gaussian":
+            raise ParameterError("covariance='full' needs classifier='gaussian'")
         if p["proximity"] is not None and p["proximity"] <= 0:
             raise ParameterError(f"proximity must be > 0 or None, got {p['proximity']!r}")
         return p
@@ -388,7 +424,7 @@ class WordLearner:
         if p["classifier"] == "kernel":
             clf = KernelWords(**clf_kw, bandwidth=p["bandwidth"])
         else:
-            clf = GaussianWords(**clf_kw)
+            clf = GaussianWords(**clf_kw, covariance=p["covariance"])
         problem = BeliefProblem(
             corpus, clf, p["proximity"], p["seed_weighted"], shared_pool=p["shared_pool"],
             score=p["score"], consistency=p["consistency"], support=int(p["support"]),
