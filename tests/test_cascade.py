@@ -308,3 +308,31 @@ def test_pickle_round_trip(trained, tmp_path):
         clone.predict(trained.positives_), trained.predict(trained.positives_)
     )
     assert not clone.detector().empty()
+
+
+def test_operating_points_group_raw_windows_like_opencv(trained, backgrounds):
+    from curiosa.detectors.cascade import _grouped, evaluate_detector
+
+    det = trained.detector()
+    for bg in backgrounds[1]:
+        g = cv2.cvtColor(cv2.resize(bg, None, fx=1.6, fy=1.6), cv2.COLOR_RGB2GRAY)
+        raw = det.detectMultiScale(g, 1.1, 0)
+        for k in (0, 1, 2, 4):
+            ours = sorted(_grouped(raw, k))
+            cv = sorted(tuple(int(v) for v in b)
+                        for b in np.asarray(det.detectMultiScale(g, 1.1, k)).reshape(-1, 4))
+            assert len(ours) == len(cv)  # the same windows, up to a pixel of rounding
+            for a, b in zip(ours, cv, strict=True):
+                assert np.abs(np.subtract(a, b)).max() <= 1
+    views = [coil_view(FIX / f"obj26__{a}.png") for a in TEST_VIEWS]
+    ev = evaluate_detector(trained, views, backgrounds[1], backgrounds[1],
+                           composites_per_view=3, min_neighbors=2, neighbour_sweep=(2, 4, 8),
+                           rng=np.random.default_rng(3))
+    ops = ev["operating_points"]
+    assert [o["min_neighbors"] for o in ops] == [2, 4, 8]
+    assert ops[0]["detection_rate"] == ev["detection_rate"]
+    assert ops[0]["fp_image_rate"] == ev["fp_image_rate"]
+    # more neighbours needed: never more detections, never more false positives
+    for a, b in zip(ops[:-1], ops[1:], strict=True):
+        assert b["detection_rate"] <= a["detection_rate"]
+        assert b["fp_image_rate"] <= a["fp_image_rate"]

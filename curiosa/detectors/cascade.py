@@ -1103,6 +1103,7 @@ def evaluate_detector(
     min_neighbors: int = 3,
     iou_threshold: float = 0.5,
     rng: np.random.Generator | None = None,
+    neighbour_sweep: tuple[int, ...] = (3, 5, 8, 12, 16),
 ) -> dict[str, Any]:
     """Detection rate on views composited on backgrounds; false positives on clean ones.
 
@@ -1111,12 +1112,19 @@ def evaluate_detector(
     is a false positive. On the clean backgrounds every detection is a false positive:
     per image (images with at least one) and per window (raw accepted windows, before
     grouping, over the windows ``detectMultiScale`` examines).
+
+    ``operating_points`` gives the detection rate and the share of clean images with a
+    false positive for each neighbour threshold of ``neighbour_sweep``: the raw windows
+    grouped as ``detectMultiScale`` groups them (``cv2.groupRectangles``, eps 0.2).
     """
     rng = np.random.default_rng(1) if rng is None else rng
     ww, wh = trainer.window
     hits = n = fp_comp = 0
     t_detect = 0.0
     n_detect_calls = 0
+    sweep_hits = dict.fromkeys(neighbour_sweep, 0)
+    sweep_fp = dict.fromkeys(neighbour_sweep, 0)
+    det = trainer.detector()
     for obj, mask in views:
         for _ in range(composites_per_view):
             bg = backgrounds[int(rng.integers(len(backgrounds)))]
@@ -1134,7 +1142,10 @@ def evaluate_detector(
             n += 1
             hits += any(ok)
             fp_comp += sum(not o for o in ok)
-    det = trainer.detector()
+            raw_c = det.detectMultiScale(_gray(img), scaleFactor=scale_factor, minNeighbors=0)
+            for k in neighbour_sweep:
+                sweep_hits[k] += any(iou(d, expected) >= iou_threshold
+                                     for d in _grouped(raw_c, k))
     img_fp = raw = scanned = grouped = 0
     for bg in clean_backgrounds:
         g = _gray(bg)
@@ -1148,7 +1159,14 @@ def evaluate_detector(
         r = det.detectMultiScale(g, scaleFactor=scale_factor, minNeighbors=0)
         raw += len(np.asarray(r).reshape(-1, 4))
         scanned += windows_scanned(g.shape, (ww, wh), scale_factor)
+        for kk in neighbour_sweep:
+            sweep_fp[kk] += len(_grouped(r, kk)) > 0
     return {
+        "operating_points": [
+            {"min_neighbors": k, "detection_rate": sweep_hits[k] / max(n, 1),
+             "fp_image_rate": sweep_fp[k] / max(len(clean_backgrounds), 1)}
+            for k in neighbour_sweep
+        ],
         "composites": n,
         "detection_rate": hits / max(n, 1),
         "false_positives_per_composite": fp_comp / max(n, 1),
@@ -1159,6 +1177,15 @@ def evaluate_detector(
         "windows_scanned": scanned,
         "ms_per_image": 1000.0 * t_detect / max(n_detect_calls, 1),
     }
+
+
+def _grouped(raw, min_neighbors: int) -> list[tuple[int, ...]]:
+    """Raw windows grouped as ``detectMultiScale`` does for ``min_neighbors``."""
+    rects = [tuple(int(v) for v in b) for b in np.asarray(raw).reshape(-1, 4)]
+    if not rects:
+        return []
+    out, _ = cv2.groupRectangles(rects, int(min_neighbors), 0.2)
+    return [tuple(int(v) for v in b) for b in np.asarray(out).reshape(-1, 4)]
 
 
 def run_cascade_benchmark(
@@ -1336,6 +1363,30 @@ def _benchmark_markdown(res: dict[str, Any]) -> str:
         "Thesis (Ramik 2012, 3.5.2.2 / 3.7.2): 81.3 % detection, about 0.5 % false "
         "positives, slow to train (offline).",
         "",
+    ]
+    ops = [r.get("operating_points") for r in res["objects"]]
+    if all(ops):
+        ks = [o["min_neighbors"] for o in ops[0]]
+        lines += [
+            "## Operating points (neighbours needed to keep a detection)",
+            "",
+            "Same detections grouped with a higher neighbour threshold "
+            "(`cv2.groupRectangles`, as `detectMultiScale` groups): detection / share of "
+            "clean photographs with a false positive.",
+            "",
+            "| min neighbours | " + " | ".join(f"obj{r['object']}" for r in res["objects"])
+            + " | mean |",
+            "|---" * (len(res["objects"]) + 2) + "|",
+        ]
+        for i, k in enumerate(ks):
+            cells = [f"{100 * o[i]['detection_rate']:.1f} / {100 * o[i]['fp_image_rate']:.0f} %"
+                     for o in ops]
+            md = float(np.mean([o[i]["detection_rate"] for o in ops]))
+            mf = float(np.mean([o[i]["fp_image_rate"] for o in ops]))
+            lines.append(f"| {k} | " + " | ".join(cells)
+                         + f" | **{100 * md:.1f} / {100 * mf:.1f} %** |")
+        lines.append("")
+    lines += [
         "Columns: *FP images* = share of clean photographs with at least one detection;",
         "*FP windows* = accepted windows before grouping / windows examined;",
         "*FP / composite* = detections not on the object in the test composites.",
