@@ -55,6 +55,7 @@ Measures
 from __future__ import annotations
 
 import json
+import math
 import os
 import platform
 import time
@@ -66,9 +67,11 @@ import numpy as np
 from threadpoolctl import threadpool_limits  # a dependency of scikit-learn
 
 from .detectors.keypoints import KeypointDetector, draw_detections, train_object
+from .errors import DatasetError, ParameterError
 from .extraction import Fragment, extract_objects
 from .grouping import FragmentGrouper
 from .scenes import (
+    Placed,
     Scene,
     coil_path,
     coil_view,
@@ -443,16 +446,194 @@ def bench_scenes(coil, backgrounds, n_objects: int = 20, seed: int = 0,
     return views, learned, pool, learn_scenes, tests, bg_test
 
 
+SIM_TABLE_COLORS = ((0.6, 0.45, 0.3), (0.75, 0.72, 0.68), (0.35, 0.35, 0.38),
+                    (0.5, 0.3, 0.2), (0.85, 0.85, 0.82), (0.3, 0.4, 0.55))
+SIM_FLOOR_COLORS = ((0.55, 0.5, 0.45), (0.3, 0.3, 0.32), (0.6, 0.2, 0.15), (0.4, 0.45, 0.5))
+
+
+SIM_ROOMS = 12  # visual contexts per split (learning / test): rooms the robot lives in
+
+
+def _sim_rooms(walls: list[str], n: int, rng: np.random.Generator) -> list:
+    """``n`` rooms: 10 wall photographs each, a table and floor colour, and in a third of
+    them a photograph laid on the table as a cloth (clutter under the objects, not only
+    behind them)."""
+    from .robot import Context
+
+    rooms = []
+    for _ in range(n):
+        k = rng.choice(len(walls), min(11, len(walls)), replace=False)
+        rooms.append(Context(
+            walls=tuple(walls[int(i)] for i in k[:10]),
+            floor_color=SIM_FLOOR_COLORS[int(rng.integers(len(SIM_FLOOR_COLORS)))],
+            table_color=SIM_TABLE_COLORS[int(rng.integers(len(SIM_TABLE_COLORS)))],
+            table_texture=walls[int(k[-1])] if rng.random() < 1 / 3 else None))
+    return rooms
+
+
+def _sim_context(rooms: list, rng: np.random.Generator):
+    """One of ``rooms``, under a light of random direction and strength."""
+    import dataclasses
+
+    light = (float(rng.uniform(-1, 1)), float(rng.uniform(-1.5, 0.5)),
+             float(rng.uniform(1.0, 2.5)))
+    return dataclasses.replace(rooms[int(rng.integers(len(rooms)))], light_direction=light,
+                               ambient=float(rng.uniform(0.45, 0.7)),
+                               diffuse=float(rng.uniform(0.3, 0.5)))
+
+
+SIM_SESSION = 6  # learning views per session: one room, one light, one spot on the table
+
+
+def _sim_setup(target, pool, rooms, rng) -> dict:
+    """A random arrangement: room and light, the target's place on the table, the
+    viewpoint, and 1–2 objects of ``pool`` beside the target (1–3 when there is none)."""
+    tx, ty = float(rng.uniform(-0.25, 0.25)), float(rng.uniform(0.0, 0.35))
+    az = float(rng.uniform(-0.7, 0.7))
+    n_d = int(rng.integers(1, 3)) if target is not None else int(rng.integers(1, 4))
+    n_d = min(n_d, len(pool))
+    side = np.array([math.cos(az), math.sin(az)])  # across the line of sight
+    depth = np.array([-math.sin(az), math.cos(az)])  # away from the camera
+    signs = rng.permutation([-1.0, 1.0, 0.0])
+    others = []
+    for j, d in enumerate(rng.choice(pool, n_d, replace=False)):
+        off = (side * signs[j] * rng.uniform(0.14, 0.24)
+               + depth * rng.uniform(-0.02, 0.18) * (1.0 + (signs[j] == 0) * 1.5))
+        if target is None and j == 0:
+            off = np.zeros(2)
+        others.append((int(d), tx + float(off[0]), ty + float(off[1]),
+                       float(rng.uniform(0, 2 * math.pi))))
+    return {"context": _sim_context(rooms, rng), "xy": (tx, ty), "azimuth": az,
+            "distance": float(rng.uniform(0.26, 0.42)), "height": float(rng.uniform(0.18, 0.34)),
+            "look": (float(rng.uniform(-0.06, 0.06)), float(rng.uniform(-0.04, 0.04))),
+            "others": others}
+
+
+def _sim_scene(world, catalogue, target, yaw, pool, rooms, rng, session=None,
+               min_pixels=200) -> Scene:
+    """One frame: ``target`` (index into ``catalogue``, label index + 1; None: none) at
+    ``yaw``. Without ``session``, a new arrangement (:func:`_sim_setup`) is drawn until the
+    target shows at least ``min_pixels`` pixels; within a learning ``session`` the
+    arrangement stays and only the head moves a little (±6° around the target, ±3 cm)."""
+    for _ in range(8):
+        setup = session if session is not None else _sim_setup(target, pool, rooms, rng)
+        world.set_context(setup["context"])
+        world.clear()
+        tx, ty = setup["xy"]
+        if target is not None:
+            world.place(catalogue[target], tx, ty, yaw, label=target + 1)
+        for d, x, y, a in setup["others"]:
+            world.place(catalogue[d], x, y, a, label=d + 1)
+        az, dist, height = setup["azimuth"], setup["distance"], setup["height"]
+        if session is not None:
+            az += float(rng.uniform(-0.1, 0.1))
+            dist += float(rng.uniform(-0.03, 0.03))
+            height += float(rng.uniform(-0.03, 0.03))
+        lx, ly = setup["look"]
+        world.look_at((tx + lx, ty + ly), distance=dist, azimuth=az, height=height)
+        obs = world.observe()
+        labels = obs.truth["labels"]
+        if target is None or (labels == target + 1).sum() >= min_pixels:
+            break
+    placed = []
+    order = ([target + 1] if target is not None else []) + [
+        lab for lab in world.objects if target is None or lab != target + 1]
+    for lab in order:
+        m = labels == lab
+        if not m.any():
+            continue
+        ys, xs = np.nonzero(m)
+        placed.append(Placed(int(lab), m, (int(xs.min()), int(ys.min()),
+                                           int(xs.max() - xs.min() + 1),
+                                           int(ys.max() - ys.min() + 1))))
+    return Scene(obs.image, placed, background="sim")
+
+
+def sim_bench_scenes(photos, n_objects: int = 20, n_pool: int = 20, seed: int = 0,
+                     n_negatives: int = 100, progress: bool = True) -> tuple:
+    """The simulator's version of :func:`bench_scenes`: the same protocol, in the room of
+    :class:`curiosa.robot.SimulatedWorld`.
+
+    ``n_objects + n_pool`` objects from :func:`curiosa.robot.object_catalogue`, each
+    textured one wrapped in its own photograph; the learned ones are labels 1..n_objects
+    (the pool's follow). The remaining photographs cover the walls, split in half: the
+    learning rooms' and the test rooms' (``SIM_ROOMS`` each: 10 wall photographs, table
+    and floor colour, in a third of them a photograph laid on the table as a cloth).
+    An arrangement is a room of its split, a light (direction and strength), a place on the
+    table, a viewpoint (26–42 cm away, 18–34 cm above the table, within ±40° of the
+    front) and 1–2 pool objects beside the target; the target stands at the yaws of the
+    COIL protocol (learning 0°, 20°, …; test 10°, 50°, …). A learned object is shown in
+    sessions of ``SIM_SESSION`` consecutive views, as a tutor turns it in front of the
+    robot: one arrangement per session, the head moving a little between views. Every
+    test frame has its own arrangement. Negatives show 1–3 pool objects.
+
+    Returns the tuple of :func:`bench_scenes` (``views`` and ``bg_test`` are None);
+    scene objects carry their visible masks (occlusion included).
+    """
+    from .robot import SimulatedWorld, object_catalogue
+
+    rng = np.random.default_rng(seed)
+    photos = [str(p) for p in photos]
+    order = rng.permutation(len(photos))
+    photos = [photos[i] for i in order]
+    n_all = n_objects + n_pool
+    if len(photos) < n_all + 2:  # a texture per object, a wall photograph per split
+        raise DatasetError(f"sim bench: {len(photos)} photographs are too few for {n_all} "
+                           "objects and the walls (at least objects + 2)")
+    catalogue = object_catalogue(n_all, photos[:n_all], seed=seed)
+    walls = photos[n_all:]
+    rooms_learn = _sim_rooms(walls[: len(walls) // 2], SIM_ROOMS, rng)
+    rooms_test = _sim_rooms(walls[len(walls) // 2 :], SIM_ROOMS, rng)
+    learned = list(range(n_objects))
+    pool = list(range(n_objects, n_all))
+    jobs = [(o, a, rooms_learn, True) for o in learned for a in LEARN_ANGLES]
+    jobs += [(o, a, rooms_test, False) for o in learned for a in TEST_ANGLES]
+    jobs += [(None, 0, rooms_test, False)] * n_negatives
+    it = jobs
+    if progress:
+        from tqdm import tqdm
+
+        it = tqdm(jobs, desc="rendering the simulator's frames", unit="frame", leave=False)
+    learn_scenes, tests = [], []
+    with SimulatedWorld(seed=seed) as world:
+        session, shown = None, 0
+        for o, a, w, is_learn in it:
+            if is_learn and shown % SIM_SESSION == 0:
+                session = _sim_setup(o, pool, w, rng)
+            shown = shown + 1 if is_learn else 0
+            s = _sim_scene(world, catalogue, o, math.radians(a), pool, w, rng,
+                           session if is_learn else None)
+            lab = None if o is None else o + 1
+            (learn_scenes if is_learn else tests).append((s, lab))
+    return (None, [o + 1 for o in learned], [o + 1 for o in pool], learn_scenes, tests,
+            None)
+
+
 def run_objects_bench(coil, backgrounds, n_objects: int = 20, n_scale: int = 50,
                       seed: int = 0, config: str = "robot-mbd", p: float = 0.4,
                       out="bench/results", min_members: int = 5, n_negatives: int = 100,
-                      methods=("sift", "lite", "orb"), progress: bool = True) -> dict:
+                      methods=("sift", "lite", "orb"), progress: bool = True,
+                      world: str = "coil") -> dict:
     """Run the whole benchmark; write ``objects.md``, ``objects.json`` and
-    ``objects_gallery.png`` to ``out``; return the results (with a ``summary`` line)."""
+    ``objects_gallery.png`` to ``out`` (``objects-sim.*`` for ``world="sim"``); return
+    the results (with a ``summary`` line).
+
+    ``world="coil"`` composites COIL-100 views onto the ``backgrounds`` photographs
+    (:func:`bench_scenes`); ``world="sim"`` renders the simulator's room
+    (:func:`sim_bench_scenes`; the photographs texture the objects and the walls, and
+    the 50-object frame-budget test, a COIL one, is not run).
+    """
+    if world not in ("coil", "sim"):
+        raise ParameterError(f"world must be 'coil' or 'sim', got {world!r}")
     t_start = time.perf_counter()
     cv2.setRNGSeed(seed)  # RANSAC; FLANN's randomised trees
-    views, learned, pool, learn_scenes, tests, bg_test = bench_scenes(
-        coil, backgrounds, n_objects, seed, n_negatives)
+    if world == "coil":
+        views, learned, pool, learn_scenes, tests, bg_test = bench_scenes(
+            coil, backgrounds, n_objects, seed, n_negatives)
+    else:
+        photos = [str(b[0]) for root in backgrounds for b in list_backgrounds(root)]
+        views, learned, pool, learn_scenes, tests, bg_test = sim_bench_scenes(
+            photos, n_objects, n_objects, seed, n_negatives, progress)
     results: dict = {
         "protocol": {
             "seed": seed, "learned_objects": learned, "learn_views": LEARN_ANGLES,
@@ -460,6 +641,7 @@ def run_objects_bench(coil, backgrounds, n_objects: int = 20, n_scale: int = 50,
             "test_scenes": len(tests), "negative_scenes": n_negatives,
             "config": config, "p": p, "min_members": min_members,
             "backgrounds": [str(b) for b in backgrounds], "frame": [320, 240],
+            "world": world,
         }
     }
     full, grouper, labels, dets = _run_pipeline("full", learn_scenes, tests, learned, views,
@@ -469,8 +651,10 @@ def run_objects_bench(coil, backgrounds, n_objects: int = 20, n_scale: int = 50,
                                                      views, config, p, min_members, methods,
                                                      progress)
     results["oracle_extraction"] = oracle
-    results["frame_budget"] = _scale_test(views, n_scale, pool, bg_test,
-                                          np.random.default_rng(seed + 1), methods, progress)
+    if world == "coil" and n_scale > 0:
+        results["frame_budget"] = _scale_test(views, n_scale, pool, bg_test,
+                                              np.random.default_rng(seed + 1), methods,
+                                              progress)
     results["machine"] = {"cpus": os.cpu_count(), "python": platform.python_version(),
                           "opencv": cv2.__version__,
                           "load_avg": [round(v, 2) for v in os.getloadavg()]}
@@ -481,11 +665,12 @@ def run_objects_bench(coil, backgrounds, n_objects: int = 20, n_scale: int = 50,
     use_full = full["grouping"]["objects_with_detector_group"] > 0
     g_src = (grouper, labels, dets) if use_full else (ogrouper, olabels, odets)
     results["gallery"] = "full pipeline" if use_full else "oracle extraction"
-    _gallery(out / "objects_gallery.png", g_src[0], g_src[1], g_src[2][methods[0]], tests,
+    stem = "objects" if world == "coil" else "objects-sim"
+    _gallery(out / f"{stem}_gallery.png", g_src[0], g_src[1], g_src[2][methods[0]], tests,
              title=f"{results['gallery']}: largest groups (top), {methods[0]} detections on "
              "held-out views (bottom)")
-    (out / "objects.json").write_text(json.dumps(results, indent=2))
-    (out / "objects.md").write_text(_markdown(results, methods))
+    (out / f"{stem}.json").write_text(json.dumps(results, indent=2))
+    (out / f"{stem}.md").write_text(_markdown(results, methods))
     f, o = results["full"], results["oracle_extraction"]
     m0 = methods[0]
     results["summary"] = (
@@ -494,23 +679,31 @@ def run_objects_bench(coil, backgrounds, n_objects: int = 20, n_scale: int = 50,
         f"(thesis 96), {m0} detection {f['detectors'][m0]['detection_pct']} % / oracle "
         f"{o['detectors'][m0]['detection_pct']} % (thesis 90.3), false positives "
         f"{f['detectors'][m0]['false_positive_pct']} % / "
-        f"{o['detectors'][m0]['false_positive_pct']} % (thesis 0.5); see {out / 'objects.md'}"
+        f"{o['detectors'][m0]['false_positive_pct']} % (thesis 0.5); see {out / (stem + '.md')}"
     )
     return results
 
 
 def _markdown(r: dict, methods) -> str:
     pr = r["protocol"]
+    sim = pr.get("world") == "sim"
+    what = ("Frames rendered by the simulator (`curiosa.robot.SimulatedWorld`, pybullet's "
+            "TinyRenderer): objects on a table in a room whose walls are covered with "
+            "SOD/ECSSD photographs, 1–2 other objects beside the target, a random viewpoint, "
+            "context and light per frame (`sim_bench_scenes`)" if sim else
+            "COIL-100 views composited onto SOD/ECSSD photographs (away from their salient "
+            "object) with 1–2 other COIL objects as distractors")
     lines = [
-        "# Object learning benchmark (`curiosa bench objects`)",
+        "# Object learning benchmark (`curiosa bench objects"
+        + (" --world sim" if sim else "") + "`)",
         "",
-        "COIL-100 views composited onto SOD/ECSSD photographs (away from their salient "
-        "object) with 1–2 other COIL objects as distractors; 320 x 240 frames. Protocol and "
-        "definitions: `curiosa/objects_bench.py` docstring.",
+        f"{what}; 320 x 240 frames. Protocol and definitions: `curiosa/objects_bench.py` "
+        "docstring.",
         "",
         f"- seed {pr['seed']}, {len(pr['learned_objects'])} learned objects "
         f"({pr['learning_scenes']} learning scenes, views every 20°), {pr['test_scenes']} test "
-        f"scenes (held-out views 10°+40°k, other backgrounds; {pr['negative_scenes']} without "
+        f"scenes (held-out views 10°+40°k, other "
+        f"{'wall photographs' if sim else 'backgrounds'}; {pr['negative_scenes']} without "
         f"any learned object); perception config `{pr['config']}`, p = {pr['p']}; a detector "
         f"per group with >= {pr['min_members']} fragments.",
         f"- machine: {r['machine']}; total {r['seconds']} s.",
@@ -549,7 +742,9 @@ def _markdown(r: dict, methods) -> str:
                      f"{fd['false_positive_pct']} | {od['false_positive_pct']} |")
         lines.append(f"| {m}: ms per frame, detection (2 threads, no budget) | – | "
                      f"{fd['ms_per_frame_mean']} | {od['ms_per_frame_mean']} |")
-    fb = r["frame_budget"]
+    fb = r.get("frame_budget")
+    if fb is None:
+        return "\n".join(lines + _markdown_tail(r, methods, sim))
     lines += [
         "",
         f"## {fb['objects']} learned objects, one core, 33 ms frame budget",
@@ -581,10 +776,16 @@ def _markdown(r: dict, methods) -> str:
                      f"{b['detection_pct_33ms']} | {b['false_positive_pct_33ms']} | "
                      f"{b['detection_pct_no_budget']} | "
                      f"{b.get('false_positive_pct_no_budget', '–')} |")
-    lines += ["", "Per-object hits (full pipeline, first method): "
-              + ", ".join(f"{k}: {v}" for k, v in
-                          f["detectors"][methods[0]]["per_object_hits"].items()),
-              "", f"Gallery ({r.get('gallery', '')}): ", "",
-              "![gallery](objects_gallery.png)", "",
-              "Re-run: `curiosa bench objects` (add `--quick` for a 5-object check).", ""]
-    return "\n".join(lines)
+    return "\n".join(lines + _markdown_tail(r, methods, sim))
+
+
+def _markdown_tail(r: dict, methods, sim: bool) -> list[str]:
+    f = r["full"]
+    stem = "objects-sim" if sim else "objects"
+    return ["", "Per-object hits (full pipeline, first method): "
+            + ", ".join(f"{k}: {v}" for k, v in
+                        f["detectors"][methods[0]]["per_object_hits"].items()),
+            "", f"Gallery ({r.get('gallery', '')}): ", "",
+            f"![gallery]({stem}_gallery.png)", "",
+            "Re-run: `curiosa bench objects" + (" --world sim" if sim else "")
+            + "` (add `--quick` for a 5-object check).", ""]

@@ -179,6 +179,10 @@ def bench_objects_command(
     out: Annotated[Path, typer.Option(help="Results folder.")] = Path("bench/results"),
     quick: Annotated[bool, typer.Option(help="Small run (5 objects) to check the "
                                         "pipeline; writes to OUT/objects-quick.")] = False,
+    world: Annotated[str, typer.Option(
+        help="'coil': COIL-100 views composited onto the --backgrounds photographs; 'sim': "
+        "frames rendered by the simulator (pybullet), objects on a table in rooms papered "
+        "with the --backgrounds photographs; writes objects-sim.*.")] = "coil",
     cascade: Annotated[
         str,
         typer.Option(help="Also train and measure the Viola-Jones cascade on these COIL "
@@ -186,7 +190,8 @@ def bench_objects_command(
                      "writes cascade.md."),
     ] = "",
 ) -> None:
-    """Object learning on COIL-100 views composited onto cluttered photographs.
+    """Object learning on COIL-100 views composited onto cluttered photographs, or
+    (--world sim) on the simulator's table scenes.
 
     Measures: correct extraction of the presented object (thesis 82 %), fragments in the
     right group (thesis 96 %), keypoint detection and false-positive rates on held-out
@@ -207,7 +212,7 @@ def bench_objects_command(
         out = out / "objects-quick"
     res = run_objects_bench(coil=coil, backgrounds=backgrounds, n_objects=5 if quick else
                             objects, n_scale=10 if quick else scale_objects, seed=seed,
-                            config=config, p=p, out=out, progress=True)
+                            config=config, p=p, out=out, progress=True, world=world)
     typer.echo(res["summary"])
     if cascade_ids:
         from ..detectors.cascade import run_cascade_benchmark

@@ -1,0 +1,195 @@
+"""The body interface and the simulated world (pybullet's TinyRenderer, rendered for real)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from curiosa.errors import CuriosaError, DatasetError, ParameterError
+from curiosa.robot import (
+    Body,
+    BodyError,
+    Context,
+    HeadMove,
+    ObjectSpec,
+    SimulatedWorld,
+    Webcam,
+    object_catalogue,
+)
+from curiosa.robot.sim import KINDS
+
+FIXTURES = Path(__file__).parent / "fixtures"
+PHOTOS = sorted(str(p) for p in FIXTURES.rglob("*.jpg"))
+BOX = ObjectSpec("box", "box", (0.09, 0.06, 0.12), texture=PHOTOS[0])
+
+
+@pytest.fixture
+def world():
+    with SimulatedWorld(seed=3) as w:
+        w.set_context(Context(walls=tuple(PHOTOS[1:4]), table_color=(0.7, 0.7, 0.7)))
+        yield w
+
+
+def _centroid(mask: np.ndarray) -> tuple[float, float]:
+    ys, xs = np.nonzero(mask)
+    return float(xs.mean()), float(ys.mean())
+
+
+def test_frame_and_truth(world):
+    label = world.place(BOX, 0.0, 0.1, yaw=0.4)
+    world.look_at((0.0, 0.1), distance=0.35, azimuth=0.3, height=0.25)
+    obs = world.observe()
+    assert obs.image.shape == (240, 320, 3) and obs.image.dtype == np.uint8
+    labels = obs.truth["labels"]
+    assert labels.shape == (240, 320) and obs.truth["names"] == {label: "box"}
+    m = labels == label
+    assert 1500 < m.sum() < 30000  # a 9 x 12 cm box 35 cm away fills part of the frame
+    cx, cy = _centroid(m)  # looked at: near the middle of the frame
+    assert 100 < cx < 220 and 60 < cy < 200
+    # the truth is the object's pixels: they differ from the table around them
+    ring = cv2.dilate(m.astype(np.uint8), np.ones((15, 15), np.uint8)) > 0
+    ring &= labels == 0
+    assert np.abs(obs.image[m].mean(0) - obs.image[ring].mean(0)).max() > 10
+
+
+def test_same_seed_same_frames():
+    frames = []
+    for seed in (5, 5, 6):
+        with SimulatedWorld(seed=seed) as w:
+            w.set_context(Context(walls=(PHOTOS[2],)))
+            w.place(BOX, 0.05, 0.1)
+            w.look_at((0.05, 0.1), 0.4, -0.2, 0.3)
+            frames.append(w.observe().image)
+    assert np.array_equal(frames[0], frames[1])
+    assert not np.array_equal(frames[0], frames[2])  # other sensor noise
+
+
+def test_head_move_turns_the_view(world):
+    world.place(BOX, 0.0, 0.1)
+    world.look_at((0.0, 0.1), 0.4, 0.0, 0.3)
+    x0, y0 = _centroid(world.observe().truth["labels"] == 1)
+    obs = world.act(HeadMove(pan=0.15))  # turn left: the world moves right in the image
+    x1, _ = _centroid(obs.truth["labels"] == 1)
+    assert x1 > x0 + 20
+    obs = world.act(HeadMove(pan=-0.15, tilt=0.1))  # back, and look further down
+    x2, y2 = _centroid(obs.truth["labels"] == 1)
+    assert abs(x2 - x0) < 3 and y2 < y0 - 10
+    assert obs.time > 0
+
+
+def test_occlusion_is_in_the_truth(world):
+    small = ObjectSpec("can", "cylinder", (0.06, 0.06, 0.08), color=(0.9, 0.1, 0.1))
+    world.place(small, 0.0, 0.25)
+    world.look_at((0.0, 0.2), 0.4, 0.0, 0.25)
+    alone = (world.observe().truth["labels"] == 1).sum()
+    world.place(BOX, 0.0, 0.12)  # between the camera and the can
+    seen = world.observe().truth["labels"]
+    assert (seen == 2).sum() > 1000
+    assert (seen == 1).sum() < 0.5 * alone
+    world.remove(2)
+    assert (world.observe().truth["labels"] == 1).sum() == alone
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_every_kind_stands_on_the_table(world, kind):
+    spec = ObjectSpec(kind, kind, (0.1, 0.1, 0.1), color=(0.2, 0.4, 0.9))
+    world.place(spec, 0.0, 0.1)
+    world.look_at((0.0, 0.1), 0.35, 0.0, 0.0 + 0.02)  # eye near the table: see its foot
+    m = world.observe().truth["labels"] == 1
+    assert m.sum() > 800
+    # seen from 2 cm above the table top, an object standing on it reaches the horizon
+    # line (the image's middle row) from above and does not float over it
+    ys = np.nonzero(m)[0]
+    assert ys.min() < 110 and ys.max() >= 118
+
+
+def test_catalogue_is_varied_and_seeded():
+    a = object_catalogue(12, PHOTOS, seed=1)
+    assert a == object_catalogue(12, PHOTOS, seed=1)
+    assert len({s.name for s in a}) == 12 and {s.kind for s in a} >= set(KINDS)
+    textured = [s.texture for s in a if s.texture is not None]
+    assert textured and len(set(textured)) == len(textured)  # each photograph once
+    assert any(s.texture is None and s.kind in ("box", "cylinder", "ball") for s in a)
+    with pytest.raises(DatasetError, match="too few"):
+        object_catalogue(30, PHOTOS[:2], seed=0)
+
+
+def test_errors_name_the_problem(world, tmp_path):
+    with pytest.raises(ParameterError, match="kind 'pyramid'"):
+        ObjectSpec("x", "pyramid", (0.1, 0.1, 0.1))
+    with pytest.raises(ParameterError, match="size"):
+        ObjectSpec("x", "box", (0.1, 0.0, 0.1))
+    with pytest.raises(DatasetError, match="no such wall photograph"):
+        world.set_context(Context(walls=(str(tmp_path / "none.jpg"),)))
+    with pytest.raises(ParameterError, match="HeadMove"):
+        world.act("left")
+    with pytest.raises(ParameterError, match="no object with label 7"):
+        world.remove(7)
+    with pytest.raises(ParameterError, match="fov"):
+        SimulatedWorld(fov=200)
+    world.close()
+    with pytest.raises(BodyError, match="closed"):
+        world.observe()
+    with pytest.raises(BodyError, match="cannot be opened"):
+        Webcam(str(tmp_path / "no_such_video.avi"))
+    assert issubclass(BodyError, CuriosaError)
+
+
+def _video(path: Path, n: int = 3) -> None:
+    vw = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 10, (64, 48))
+    assert vw.isOpened()
+    for k in range(n):
+        f = np.zeros((48, 64, 3), np.uint8)
+        f[:, :, 2] = 200  # red in BGR
+        f[10:20, 10 + 10 * k : 20 + 10 * k] = 255
+        vw.write(f)
+    vw.release()
+
+
+def _look_around(body: Body, steps: int) -> list[np.ndarray]:
+    """Behaviour code: it knows only the Body interface."""
+    frames = [body.reset(seed=0).image]
+    for _ in range(steps):
+        frames.append(body.act(HeadMove()).image)
+    return frames
+
+
+def test_one_behaviour_drives_the_simulator_and_a_camera(tmp_path):
+    _video(tmp_path / "v.avi", n=3)
+    with Webcam(str(tmp_path / "v.avi")) as cam:
+        frames = _look_around(cam, 2)
+        assert len(frames) == 3 and frames[0].shape == (48, 64, 3)
+        assert frames[0][30, 40, 0] > 150 and frames[0][30, 40, 2] < 80  # RGB order
+        with pytest.raises(BodyError, match="no motors"):
+            cam.act(HeadMove(pan=0.1))
+        with pytest.raises(BodyError, match="no frame"):
+            cam.observe()  # the stream is over
+    with SimulatedWorld() as w:
+        frames = _look_around(w, 2)
+        assert len(frames) == 3 and frames[0].shape == (240, 320, 3)
+
+
+def test_sim_bench_end_to_end(tmp_path):
+    """`bench objects --world sim` on a tiny setting: frames rendered, then the whole
+    pipeline (extraction, grouping, SIFT detectors) and its report."""
+    from curiosa.objects_bench import run_objects_bench
+
+    r = run_objects_bench(coil=None, backgrounds=[FIXTURES / "saliency_mini"], n_objects=2,
+                          seed=0, out=tmp_path, n_negatives=4, methods=("sift",),
+                          progress=False, world="sim")
+    for f in ("objects-sim.md", "objects-sim.json", "objects-sim_gallery.png"):
+        assert (tmp_path / f).stat().st_size > 0
+    saved = json.loads((tmp_path / "objects-sim.json").read_text())
+    assert saved["protocol"]["world"] == "sim" and "frame_budget" not in saved
+    assert saved["protocol"]["learning_scenes"] == 36 and saved["protocol"]["test_scenes"] == 22
+    full, oracle = r["full"], r["oracle_extraction"]
+    assert full["extraction_iou50_pct"] >= 50  # a table scene is easier than a collage
+    assert oracle["grouping"]["right_group_pct"] >= 90
+    assert oracle["grouping"]["objects_with_detector_group"] >= 1
+    assert "--world sim" in (tmp_path / "objects-sim.md").read_text()
+    with pytest.raises(ParameterError, match="world"):
+        run_objects_bench(coil=None, backgrounds=[], world="mars", out=tmp_path)
