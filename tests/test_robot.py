@@ -193,3 +193,36 @@ def test_sim_bench_end_to_end(tmp_path):
     assert "--world sim" in (tmp_path / "objects-sim.md").read_text()
     with pytest.raises(ParameterError, match="world"):
         run_objects_bench(coil=None, backgrounds=[], world="mars", out=tmp_path)
+
+
+def test_learn_objects_in_the_simulator(tmp_path):
+    """`learn-objects --sim`: a tutor shows two objects to the simulated robot; the loop
+    learns them into the memory, and a second run continues where the first stopped."""
+    import subprocess
+    import sys
+
+    from curiosa.memory import Memory
+
+    mem = tmp_path / "sim.mem"
+    photos = FIXTURES / "saliency_mini" / "images"
+    args = [sys.executable, "-m", "curiosa", "learn-objects", "--sim", "2", "--sim-photos",
+            str(photos), "--memory", str(mem), "--min-members", "4", "-q"]
+    p = subprocess.run([*args, "--max-frames", "20"], capture_output=True, text=True,
+                       timeout=600)
+    assert p.returncode == 0, p.stderr
+    assert "20 new frame(s)" in p.stdout
+    p = subprocess.run(args, capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stderr
+    assert "16 new frame(s) (20 already in memory)" in p.stdout
+    with Memory(mem) as m:
+        assert m.n_steps == 36 and m.has_image("sim0#000035")
+        big = [g for g in m.groups() if g["n_members"] >= 4]
+        assert len(big) >= 2 and m.detectors()  # both sessions gave a group, and detectors
+    assert (tmp_path / "sim.mem.gallery" / "index.html").exists()
+    p = subprocess.run([sys.executable, "-m", "curiosa", "learn-objects", "--sim", "1",
+                        "--sim-photos", str(tmp_path / "none"), "--memory", str(mem)],
+                       capture_output=True, text=True, timeout=300)
+    assert p.returncode != 0 and "no such folder of photographs" in p.stderr
+    assert "Traceback" not in p.stderr
+    with Memory(mem) as m:
+        assert m.n_steps == 36  # nothing lost

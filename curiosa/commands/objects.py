@@ -53,6 +53,14 @@ def learn_objects_command(
     video: Annotated[Path | None, typer.Option("--video", help="Video file.")] = None,
     camera: Annotated[int | None, typer.Option("--camera", help="Camera index "
                                                "(cv2.VideoCapture).")] = None,
+    sim: Annotated[int | None, typer.Option("--sim", help="The simulator: a tutor shows N "
+                                            "objects on a table, each turned through 18 "
+                                            "views, to the simulated robot.")] = None,
+    sim_photos: Annotated[Path, typer.Option(help="--sim: photographs that wrap the "
+                                             "objects and paper the room.")] = Path(
+        "../shared/data/saliency/ECSSD/images"),
+    seed: Annotated[int, typer.Option(help="--sim: the objects, the room and the "
+                                      "viewpoints.")] = 0,
     out: Annotated[Path | None, typer.Option("--out", "-o", help="Folder for the HTML "
                                              "gallery of groups (default: MEMORY.gallery/).")
                    ] = None,
@@ -77,7 +85,8 @@ def learn_objects_command(
                                           "every frame.")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
 ) -> None:
-    """Learn objects on-line from images, a video or a camera (thesis Fig. 9).
+    """Learn objects on-line from images, a video, a camera or the simulator (thesis
+    Fig. 9).
 
     Per frame: detect the objects already learned (anywhere, salient or not), extract the
     salient objects, group them (Algorithm 1), and train a keypoint detector for every
@@ -88,21 +97,45 @@ def learn_objects_command(
     from ..errors import ParameterError
     from ..memory import Memory
 
-    chosen = [x is not None for x in (images, video, camera)]
+    chosen = [x is not None for x in (images, video, camera, sim)]
     if sum(chosen) != 1:
-        raise ParameterError("give exactly one of --images DIR, --video FILE, --camera N")
+        raise ParameterError("give exactly one of --images DIR, --video FILE, --camera N, "
+                             "--sim N")
+    if sim is not None and sim < 1:
+        raise ParameterError(f"--sim must be >= 1 object, got {sim}")
     if every < 1:
         raise ParameterError(f"--every must be >= 1, got {every}")
     mem = Memory(memory)  # first: a foreign or damaged file is refused before any work
     try:
         _learn(mem, memory, images, video, camera, out, min_members, method, p, config,
-               every, max_frames, budget_ms, quiet, cascade)
+               every, max_frames, budget_ms, quiet, cascade, (sim, sim_photos, seed))
     finally:
         mem.close()
 
 
+def _frames_from_sim(n: int, photos: Path, seed: int, every: int
+                     ) -> Iterator[tuple[str, str, np.ndarray]]:
+    """The simulated robot's view while a tutor shows it ``n`` objects (three more stand
+    beside them); the room is papered with the photographs left after wrapping them."""
+    from ..errors import DatasetError
+    from ..io import list_images
+    from ..robot import Context, SimulatedWorld, object_catalogue, tutor_show
+
+    if not photos.is_dir():
+        raise DatasetError(f"{photos}: no such folder of photographs (--sim-photos)")
+    files = [str(f) for f in list_images([photos])]
+    specs = object_catalogue(n + 3, files, seed=seed)
+    used = {s.texture for s in specs}
+    walls = tuple(f for f in files if f not in used)[:10] or tuple(files[:1])
+    with SimulatedWorld(seed=seed) as world:
+        world.set_context(Context(walls=walls))
+        for k, (spec, obs) in enumerate(tutor_show(world, specs[:n], specs[n:], seed=seed)):
+            if k % every == 0:
+                yield f"sim{seed}#{k:06d}", f"sim:{spec.name}", obs.image
+
+
 def _learn(mem, memory, images, video, camera, out, min_members, method, p, config, every,
-           max_frames, budget_ms, quiet, cascade) -> None:
+           max_frames, budget_ms, quiet, cascade, sim=(None, None, 0)) -> None:
     import cv2
     from tqdm import tqdm
 
@@ -124,6 +157,9 @@ def _learn(mem, memory, images, video, camera, out, min_members, method, p, conf
         n = int(cap.get(cv2.CAP_PROP_FRAME_COUNT))
         total = (n + every - 1) // every if n > 0 else None
         frames = _frames_from_capture(cap, video.name, every, live=False)
+    elif sim[0] is not None:
+        frames = _frames_from_sim(sim[0], sim[1], sim[2], every)
+        total = (18 * sim[0] + every - 1) // every
     else:
         cap = cv2.VideoCapture(int(camera))
         if not cap.isOpened():

@@ -5,7 +5,7 @@
 """
 
 from .body import Body, BodyError, HeadMove, Observation, Webcam
-from .sim import Context, ObjectSpec, SimulatedWorld, object_catalogue
+from .sim import Context, ObjectSpec, SimulatedWorld, object_catalogue, tutor_show
 
 __all__ = ["Body", "BodyError", "Context", "HeadMove", "ObjectSpec", "Observation",
-           "SimulatedWorld", "Webcam", "object_catalogue"]
+           "SimulatedWorld", "Webcam", "object_catalogue", "tutor_show"]

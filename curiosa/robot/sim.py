@@ -22,6 +22,7 @@ import math
 import os
 import sys
 import tempfile
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -32,7 +33,8 @@ from ..errors import DatasetError, ParameterError
 from ..io import load_image
 from .body import Body, BodyError, HeadMove, Observation
 
-__all__ = ["Context", "ObjectSpec", "SimulatedWorld", "TABLE_TOP", "object_catalogue"]
+__all__ = ["Context", "ObjectSpec", "SimulatedWorld", "TABLE_TOP", "object_catalogue",
+           "tutor_show"]
 
 TABLE_TOP = 0.40  # height of the table's top surface
 _TABLE_SIZE = (1.4, 0.9)  # table top, x and y
@@ -49,7 +51,10 @@ _Y_UP = ("duck",)  # meshes modelled with y up
 
 @contextlib.contextmanager
 def _quiet_stdout():
-    """Silence what C code writes to file descriptor 1 (Python's ``sys.stdout`` too)."""
+    """Silence what C code writes to file descriptor 1 (Python's ``sys.stdout`` too).
+
+    On a terminal that is all of pybullet's chatter; into a pipe or file, C's buffered
+    stdout may still hold its build-time line and write it at exit."""
     sys.stdout.flush()
     try:
         fd = sys.stdout.fileno()
@@ -62,12 +67,6 @@ def _quiet_stdout():
             os.dup2(null.fileno(), fd)
             yield
     finally:
-        try:  # C's buffered stdout must empty into /dev/null, not later into fd 1
-            import ctypes
-
-            ctypes.CDLL(None).fflush(None)
-        except (OSError, AttributeError):
-            pass
         os.dup2(saved, fd)
         os.close(saved)
 
@@ -514,3 +513,42 @@ class SimulatedWorld(Body):
             self._pb.disconnect(physicsClientId=self._cid)
             self._cid = None
             self._tmp.cleanup()
+
+
+def tutor_show(world: SimulatedWorld, shown: list[ObjectSpec],
+               others: list[ObjectSpec] = (), views: int = 18, seed: int = 0
+               ) -> Iterator[tuple[ObjectSpec, Observation]]:
+    """A tutor shows the robot each object of ``shown`` in turn on the table.
+
+    Each object stands in the middle of the table with up to two of ``others`` beside it
+    and is turned ``views`` times (by 360° / ``views``) while the robot looks at it from
+    one place, its head moving slightly between views (through :meth:`Body.act`, as a
+    real robot's would). The world's context (walls, light) is left as it is.
+
+    Yields
+    ------
+    (ObjectSpec, Observation)
+        The object being shown and the robot's view of it.
+    """
+    if views < 1:
+        raise ParameterError(f"tutor_show: views must be >= 1, got {views}")
+    rng = np.random.default_rng(seed)
+    others = list(others)
+    for k, spec in enumerate(shown):
+        world.clear()
+        label = world.place(spec, 0.0, 0.15)
+        picks = (rng.choice(len(others), min(2, len(others)), replace=False)
+                 if others else [])
+        for side, j in zip((-1.0, 1.0), picks, strict=False):
+            world.place(others[int(j)], side * float(rng.uniform(0.16, 0.24)),
+                        0.15 + float(rng.uniform(-0.02, 0.12)),
+                        float(rng.uniform(0, 2 * math.pi)), label=label + 1 + int(j))
+        world.look_at((0.0, 0.15), distance=float(rng.uniform(0.3, 0.4)),
+                      azimuth=float(rng.uniform(-0.5, 0.5)),
+                      height=float(rng.uniform(0.2, 0.3)))
+        drift = np.zeros(2)
+        for v in range(views):
+            world.place(spec, 0.0, 0.15, yaw=2 * math.pi * v / views + 0.3 * k)
+            step = rng.uniform(-0.02, 0.02, 2) - 0.3 * drift  # small moves, kept near
+            drift += step
+            yield spec, world.act(HeadMove(pan=float(step[0]), tilt=float(step[1])))
