@@ -12,9 +12,10 @@ by what its best fragment does with the presented object:
 * both (less than half of each).
 
 Also splits the IoU >= 0.5 rate by how close the object is to the frame's edge. Writes
-``bench/results/objects_failures.md``.
+``bench/results/objects_failures.md`` (``objects-sim_failures.md`` with ``--world sim``:
+the simulator's learning sessions, ``sim_bench_scenes``).
 
-    .venv/bin/python bench/objects_failures.py [--seed 0]
+    .venv/bin/python bench/objects_failures.py [--seed 0] [--world sim]
 """
 
 from __future__ import annotations
@@ -27,7 +28,8 @@ import numpy as np
 from tqdm import tqdm
 
 from curiosa.extraction import extract_objects
-from curiosa.objects_bench import bench_scenes
+from curiosa.objects_bench import bench_scenes, sim_bench_scenes
+from curiosa.scenes import list_backgrounds
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "bench" / "results"
@@ -73,8 +75,14 @@ def main() -> None:
     ap.add_argument("--coil", default=str(ROOT.parent / "shared" / "data" / "coil100"))
     ap.add_argument("--backgrounds", nargs="+", default=[
         str(ROOT.parent / "shared" / "data" / "saliency" / d) for d in ("SOD", "ECSSD")])
+    ap.add_argument("--world", choices=("coil", "sim"), default="coil")
     args = ap.parse_args()
-    _, learned, _, scenes, _, _ = bench_scenes(args.coil, args.backgrounds, 20, args.seed)
+    if args.world == "coil":
+        _, learned, _, scenes, _, _ = bench_scenes(args.coil, args.backgrounds, 20, args.seed)
+    else:
+        photos = [str(b[0]) for r in args.backgrounds for b in list_backgrounds(r)]
+        _, learned, _, scenes, _, _ = sim_bench_scenes(photos, 20, 20, args.seed,
+                                                       n_negatives=0)
     counts: Counter = Counter()
     edge: Counter = Counter()
     for s, _ in tqdm(scenes, desc="extracting", unit="scene"):
@@ -89,11 +97,13 @@ def main() -> None:
         edge[(where, iou >= 0.5)] += 1
     n = len(scenes)
     lines = [
-        "# Where the extraction fails (`curiosa bench objects` learning scenes)",
+        "# Where the extraction fails (`curiosa bench objects"
+        + (" --world sim" if args.world == "sim" else "") + "` learning scenes)",
         "",
         f"Seed {args.seed}: {n} learning scenes of {len(learned)} objects, `robot-mbd`, "
         "p = 0.4; the best fragment of each scene (by IoU with the presented object). "
-        "Produced by `.venv/bin/python bench/objects_failures.py`.",
+        "Produced by `.venv/bin/python bench/objects_failures.py"
+        + (" --world sim" if args.world == "sim" else "") + "`.",
         "",
         "| outcome | scenes | share |",
         "|---|---:|---:|",
@@ -106,7 +116,8 @@ def main() -> None:
         ok = 100.0 * edge[(where, True)] / max(tot, 1)
         lines.append(f"| {where} | {tot} | {ok:.1f} % |")
     RESULTS.mkdir(parents=True, exist_ok=True)
-    out = RESULTS / "objects_failures.md"
+    out = RESULTS / ("objects_failures.md" if args.world == "coil" else
+                     "objects-sim_failures.md")
     out.write_text("\n".join(lines) + "\n")
     print(out.read_text())
 
