@@ -226,3 +226,17 @@ def test_learn_objects_in_the_simulator(tmp_path):
     assert "Traceback" not in p.stderr
     with Memory(mem) as m:
         assert m.n_steps == 36  # nothing lost
+
+
+def test_tutor_show_turns_each_object(world):
+    from curiosa.robot import tutor_show
+
+    specs = object_catalogue(3, PHOTOS, seed=2)
+    seen = list(tutor_show(world, specs[:2], specs[2:], views=4, seed=0))
+    assert [s.name for s, _ in seen] == [specs[0].name] * 4 + [specs[1].name] * 4
+    masks = [obs.truth["labels"] == 1 for _, obs in seen]
+    assert all(m.sum() > 500 for m in masks)  # the shown object is in every view
+    assert not np.array_equal(masks[0], masks[1])  # and it turns
+    assert any((obs.truth["labels"] == 2).any() for _, obs in seen)  # a neighbour too
+    with pytest.raises(ParameterError, match="views"):
+        next(tutor_show(world, specs, views=0))
