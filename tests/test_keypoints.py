@@ -581,3 +581,121 @@ def test_ratio_matches_kernel_equals_the_numpy_reference():
                                sq)
         for g, r in zip(got, ref, strict=True):
             np.testing.assert_array_equal(g, r)
+
+
+def _extrema_reference(G, first, last, thr0, contrast, edge):
+    """DoG extrema as ``_lite_extrema`` found them before it was fused: candidates from
+    OpenCV's |DoG| stack and its 3 x 3 dilation, then the same Newton step and tests in
+    plain Python (float64, the kernel's arithmetic)."""
+    import cv2
+
+    A = np.abs(np.diff(G, axis=0))
+    M = np.stack([cv2.dilate(a, np.ones((3, 3), np.uint8)) for a in A])
+    h, w = G.shape[1:]
+    e1 = (edge + 1.0) ** 2
+    out = []
+    for i in range(first, last + 1):
+        m3 = np.maximum(np.maximum(M[i - 1], M[i]), M[i + 1])
+        ok = (A[i] > thr0) & (A[i] >= m3)
+        ok[:4], ok[h - 4:], ok[:, :4], ok[:, w - 4:] = False, False, False, False
+        for y, x in zip(*np.nonzero(ok), strict=True):
+            def d(j, yy, xx, i=i, y=y, x=x):  # DoG at layer i + j, offset (yy, xx)
+                return float(G[i + j + 1, y + yy, x + xx] - G[i + j, y + yy, x + xx])
+
+            d0c = d(0, 0, 0)
+            dx, dy, ds = (d(0, 0, 1) - d(0, 0, -1)) * 0.5, (d(0, 1, 0) - d(0, -1, 0)) * 0.5, \
+                (d(1, 0, 0) - d(-1, 0, 0)) * 0.5
+            dxx = d(0, 0, 1) + d(0, 0, -1) - 2 * d0c
+            dyy = d(0, 1, 0) + d(0, -1, 0) - 2 * d0c
+            dss = d(1, 0, 0) + d(-1, 0, 0) - 2 * d0c
+            dxy = (d(0, 1, 1) - d(0, 1, -1) - d(0, -1, 1) + d(0, -1, -1)) * 0.25
+            dxs = (d(1, 0, 1) - d(1, 0, -1) - d(-1, 0, 1) + d(-1, 0, -1)) * 0.25
+            dys = (d(1, 1, 0) - d(1, -1, 0) - d(-1, 1, 0) + d(-1, -1, 0)) * 0.25
+            c00, c01, c02 = dyy * dss - dys * dys, dxs * dys - dxy * dss, dxy * dys - dxs * dyy
+            c11, c12, c22 = dxx * dss - dxs * dxs, dxy * dxs - dxx * dys, dxx * dyy - dxy * dxy
+            det3 = dxx * c00 + dxy * c01 + dxs * c02
+            if not abs(det3) > 1e-12:
+                continue
+            inv = 1.0 / det3
+            ox = -(c00 * dx + c01 * dy + c02 * ds) * inv
+            oy = -(c01 * dx + c11 * dy + c12 * ds) * inv
+            os_ = -(c02 * dx + c12 * dy + c22 * ds) * inv
+            if not (abs(ox) < 1 and abs(oy) < 1 and abs(os_) < 1):
+                continue
+            contr = d0c + 0.5 * (dx * ox + dy * oy + ds * os_)
+            tr, det2 = dxx + dyy, dxx * dyy - dxy * dxy
+            if abs(contr) * 2 >= contrast and det2 > 0 and tr * tr * edge < e1 * det2:
+                out.append((x + min(max(ox, -0.5), 0.5), y + min(max(oy, -0.5), 0.5),
+                            min(max(os_, -0.5), 0.5), abs(contr), i))
+    return np.array(out, np.float32).reshape(-1, 5)
+
+
+def test_lite_extrema_kernel_equals_the_reference():
+    from curiosa.detectors.keypoints import LiteFeatures, _lite_extrema
+
+    g = scene(16, 40, 1, 0, seed=2).image[..., 1].astype(np.float32) * np.float32(1 / 255)
+    ext = LiteFeatures()
+    stacks = list(ext._stacks(g))
+    assert len(stacks) >= 3
+    found = []
+    for _, _, gs, layers in stacks[:3]:  # full resolution (two octaves), then halves
+        args = (gs, layers.start, layers.stop - 1, 0.25 * ext.contrast, ext.contrast, ext.edge)
+        got = _lite_extrema(*args)
+        ref = _extrema_reference(*args)
+        np.testing.assert_array_equal(got, ref)
+        found.append(len(ref))
+    assert found[0] > 100 and min(found) > 0, found
+
+
+def test_lite_orientation_hist_kernel_equals_the_reference():
+    from curiosa.detectors.keypoints import _LITE_OW, _atan2_bins, _lite_orientation_hist
+
+    g = scene(19, 20, 1, 1, seed=3).image[..., 1].astype(np.float32) * np.float32(1 / 255)
+    rng = np.random.default_rng(6)
+    n = _LITE_OW.shape[0] + 2
+    ys, xs = rng.integers(0, g.shape[0] - n, 40), rng.integers(0, g.shape[1] - n, 40)
+    smp = np.stack([g[y : y + n, x : x + n] for y, x in zip(ys, xs, strict=True)])
+    ref = np.zeros((len(smp), 36), np.float64)
+    for k, s in enumerate(smp):
+        for r, c in zip(*np.nonzero(_LITE_OW), strict=True):
+            gx = s[r + 1, c + 2] - s[r + 1, c]
+            gy = s[r + 2, c + 1] - s[r, c + 1]
+            mag = math.sqrt(float(gx) ** 2 + float(gy) ** 2) * float(_LITE_OW[r, c])
+            bf = float(_atan2_bins(gy, gx))
+            b0 = min(int(bf), 35)
+            ref[k, b0] += mag * (1 - (bf - b0))
+            ref[k, (b0 + 1) % 36] += mag * (bf - b0)
+    got = _lite_orientation_hist(smp, _LITE_OW)
+    assert (ref.sum(axis=1) > 0).all()
+    np.testing.assert_allclose(got, ref, rtol=1e-4, atol=1e-5 * ref.max())
+
+
+def test_orientation_peaks_kernel_equals_the_numpy_reference():
+    from curiosa.detectors.keypoints import (
+        _LITE,
+        _LITE_OW,
+        _lite_orientation_hist,
+        _orientation_peaks,
+    )
+
+    g = background(1)[0][..., 1].astype(np.float32) * np.float32(1 / 255)
+    rng = np.random.default_rng(7)
+    n = _LITE_OW.shape[0] + 2
+    ys, xs = rng.integers(0, g.shape[0] - n, 300), rng.integers(0, g.shape[1] - n, 300)
+    smp = np.stack([g[y : y + n, x : x + n] for y, x in zip(ys, xs, strict=True)])
+    hs = _lite_orientation_hist(smp, _LITE_OW) @ _LITE[6]
+    hs[0] = 1.0  # flat: no peak
+    hs[1, 3] = hs[1, 3 + 18] = hs[1].max() + 1.0  # two equal peaks
+    # the numpy version the kernel replaced
+    left, right = np.roll(hs, 1, 1), np.roll(hs, -1, 1)
+    peak = (hs > left) & (hs > right) & (hs >= 0.8 * hs.max(axis=1, keepdims=True))
+    pk, pb = np.nonzero(peak)
+    lv, cv, rv = left[pk, pb], hs[pk, pb], right[pk, pb]
+    den = lv - 2 * cv + rv
+    safe = np.abs(den) > 1e-12
+    frac = np.where(safe, 0.5 * (lv - rv) / np.where(safe, den, 1.0), 0.0)
+    theta = ((pb + frac) * (2 * np.pi / 36)).astype(np.float32)
+    got = _orientation_peaks(hs)
+    assert len(pk) > 300 and (got[0] == 1).sum() == 2 and not (got[0] == 0).any()
+    for a, b in zip(got, (pk, pb, theta), strict=True):
+        np.testing.assert_array_equal(a, b)

@@ -200,7 +200,6 @@ def _axis_cells():
 
 
 _LITE_AXIS_CELL, _LITE_AXIS_W = _axis_cells()
-_KER3 = np.ones((3, 3), np.uint8)
 _LITE_DGRID = ((np.arange(-1, _LITE_SAMPLES + 1) + 0.5) / (_LITE_SAMPLES / 4) - 2).astype(
     np.float32)  # descriptor sample grid (cell units), one-sample border
 _LITE_OGRID = np.ascontiguousarray(_LITE[3][1, : _LITE_ORI + 2])  # orientation grid (radii)
@@ -211,27 +210,51 @@ _LITE_GAUSS = np.exp(-(_LITE_DGRID[1:-1, None] ** 2 + _LITE_DGRID[None, 1:-1] **
 # -- numba kernels of "lite" (compiled on first use and cached on disk) -----------------
 
 @numba.njit(cache=True, nogil=True)
-def _lite_extrema(G, A, M, first, last, thr0, contrast, edge):
-    """Refined DoG extrema of the Gaussian stack ``G`` (n, h, w) on layers first..last;
-    ``A``: the absolute DoG stack, ``|G[j + 1] - G[j]|``, ``M``: its 3 x 3 maxima.
+def _lite_extrema(G, first, last, thr0, contrast, edge):
+    """Refined DoG extrema of the Gaussian stack ``G`` (n, h, w) on layers first..last.
 
-    A candidate is a pixel whose |DoG| exceeds ``thr0`` and is >= its 26 neighbours' (in
-    scale and space; a maximum or minimum of the DoG but for rare sign changes next to
-    it); one Newton step of Lowe's sub-pixel, sub-scale fit follows, then SIFT's contrast
-    and edge tests. Returns (m, 5) float32 rows: x, y, scale offset (layers), |contrast|,
-    layer; in row-major scan order, layer after layer.
+    A candidate is a pixel whose |DoG| (``|G[j + 1] - G[j]|``) exceeds ``thr0`` and is >=
+    its 26 neighbours' (in scale and space; a maximum or minimum of the DoG but for rare
+    sign changes next to it); one Newton step of Lowe's sub-pixel, sub-scale fit follows,
+    then SIFT's contrast and edge tests. Returns (m, 5) float32 rows: x, y, scale offset
+    (layers), |contrast|, layer; in row-major scan order, layer after layer.
+
+    The 3 x 3 x 3 maxima are taken row by row from ``G``: each DoG layer's vertical
+    maxima of |values| once per row (vectorised), then across layers and horizontally;
+    writing and reading back whole |DoG| and dilated stacks (OpenCV's absdiff and dilate)
+    cost twice as much, mostly in memory traffic.
     """
     _, h, w = G.shape
     out = np.empty((max(16, (h * w) // 8), 5), np.float32)
     flag = np.zeros(w, np.bool_)
+    vmax = np.empty((last - first + 3, w), np.float32)  # DoG layers first-1..last+1
+    tmax = np.empty(w, np.float32)
     m = 0
     e1 = (edge + 1.0) ** 2
-    for i in range(first, last + 1):
-        for y in range(4, h - 4):
+    for y in range(4, h - 4):
+        for t in range(last - first + 3):
+            j = first - 1 + t
+            a0 = G[j, y - 1]
+            b0 = G[j + 1, y - 1]
+            a1 = G[j, y]
+            b1 = G[j + 1, y]
+            a2 = G[j, y + 1]
+            b2 = G[j + 1, y + 1]
+            vt = vmax[t]
+            for x in range(w):
+                vt[x] = max(max(abs(b0[x] - a0[x]), abs(b1[x] - a1[x])), abs(b2[x] - a2[x]))
+        for i in range(first, last + 1):
             # candidates of the row without branches (vectorised), then each one refined
+            v0 = vmax[i - first]
+            v1 = vmax[i - first + 1]
+            v2 = vmax[i - first + 2]
+            for x in range(w):
+                tmax[x] = max(max(v0[x], v1[x]), v2[x])
+            c0 = G[i, y]
+            c1 = G[i + 1, y]
             for x in range(4, w - 4):
-                v = A[i, y, x]
-                flag[x] = (v > thr0) & (v >= max(max(M[i - 1, y, x], M[i, y, x]), M[i + 1, y, x]))
+                v = abs(c1[x] - c0[x])
+                flag[x] = (v > thr0) & (v >= max(max(tmax[x - 1], tmax[x]), tmax[x + 1]))
             for x in range(4, w - 4):
                 if not flag[x]:
                     continue
@@ -297,7 +320,18 @@ def _lite_extrema(G, A, M, first, last, thr0, contrast, edge):
                 out[m, 3] = abs(contr)
                 out[m, 4] = i
                 m += 1
-    return out[:m]
+    # found row by row, all layers: layer after layer (stable), rows in order within each
+    cnt = np.zeros(last - first + 2, np.int64)
+    for r in range(m):
+        cnt[int(out[r, 4]) - first + 1] += 1
+    for t in range(last - first + 1):
+        cnt[t + 1] += cnt[t]
+    res = np.empty((m, 5), np.float32)
+    for r in range(m):
+        t = int(out[r, 4]) - first
+        res[cnt[t]] = out[r]
+        cnt[t] += 1
+    return res
 
 
 @numba.njit(cache=True, nogil=True, fastmath=True)
@@ -347,23 +381,43 @@ def _atan2_bins(y, x):
 @numba.njit(cache=True, nogil=True, fastmath=True)
 def _lite_orientation_hist(smp, weight):
     """36-bin gradient-orientation histograms (SIFT's, before smoothing) from each
-    keypoint's (ng, ng) disc samples (one-sample border for the gradients)."""
+    keypoint's (ng, ng) disc samples (one-sample border for the gradients).
+
+    Per keypoint, the magnitudes and bins of all the disc's samples first (no branches:
+    vectorised), then their votes: a third less time than voting sample by sample."""
     n, ng, _ = smp.shape
     hist = np.zeros((n, 36), np.float32)
+    nd = 0
+    for r in range(ng - 2):
+        for c in range(ng - 2):
+            nd += weight[r, c] != 0.0
+    rs = np.empty(nd, np.int64)
+    cs = np.empty(nd, np.int64)
+    nd = 0
+    for r in range(ng - 2):
+        for c in range(ng - 2):
+            if weight[r, c] != 0.0:
+                rs[nd] = r
+                cs[nd] = c
+                nd += 1
+    mag = np.empty(nd, np.float32)
+    bins = np.empty(nd, np.float32)
     for k in range(n):
-        for r in range(ng - 2):
-            for c in range(ng - 2):
-                wt = weight[r, c]
-                if wt == 0.0:
-                    continue
-                gx = smp[k, r + 1, c + 2] - smp[k, r + 1, c]
-                gy = smp[k, r + 2, c + 1] - smp[k, r, c + 1]
-                mag = math.sqrt(gx * gx + gy * gy) * wt
-                bf = _atan2_bins(gy, gx)
-                b0 = min(int(bf), 35)
-                w1 = mag * (bf - b0)
-                hist[k, b0 % 36] += mag - w1
-                hist[k, (b0 + 1) % 36] += w1
+        s = smp[k]
+        for t in range(nd):
+            r = rs[t]
+            c = cs[t]
+            gx = s[r + 1, c + 2] - s[r + 1, c]
+            gy = s[r + 2, c + 1] - s[r, c + 1]
+            mag[t] = math.sqrt(gx * gx + gy * gy) * weight[r, c]
+            bins[t] = _atan2_bins(gy, gx)
+        hk = hist[k]
+        for t in range(nd):
+            bf = bins[t]
+            b0 = min(int(bf), 35)  # bf in [0, 36]
+            w1 = mag[t] * (bf - b0)
+            hk[b0] += mag[t] - w1
+            hk[b0 + 1 if b0 < 35 else 0] += w1
     return hist
 
 
@@ -402,6 +456,41 @@ def _lite_descriptors(smp, cell, cell_w, gauss):
             for q in range(16):
                 out[k, j * 16 + q] = acc[j, q]
     return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _orientation_peaks(hs):
+    """Dominant orientations of smoothed 36-bin histograms ``hs`` (n, 36), SIFT's: bins
+    above both circular neighbours and >= 80 % of the row's highest, refined by a
+    parabola through the three. Returns keypoint rows, bins and angles (radians, float32),
+    row by row. The numpy version's dozen small array operations cost three times as
+    much; the arithmetic (float32, the angle in float64) is the same, result for result.
+    """
+    n = hs.shape[0]
+    pk = np.empty(n * 18, np.int64)
+    pb = np.empty(n * 18, np.int64)
+    th = np.empty(n * 18, np.float32)
+    m = 0
+    for k in range(n):
+        row = hs[k]
+        mx = row[0]
+        for b in range(1, 36):
+            mx = max(mx, row[b])
+        thr = np.float32(0.8) * mx
+        for b in range(36):
+            lv = row[b - 1] if b > 0 else row[35]
+            rv = row[b + 1] if b < 35 else row[0]
+            cv = row[b]
+            if cv > lv and cv > rv and cv >= thr:
+                den = (lv - np.float32(2.0) * cv) + rv
+                frac = np.float32(0.0)
+                if abs(den) > np.float32(1e-12):
+                    frac = (np.float32(0.5) * (lv - rv)) / den
+                pk[m] = k
+                pb[m] = b
+                th[m] = np.float32((np.float64(b) + np.float64(frac)) * (2 * np.pi / 36))
+                m += 1
+    return pk[:m], pb[:m], th[:m]
 
 
 def _remap_by_layer(layers, mx, my, bounds):
@@ -459,18 +548,24 @@ class LiteFeatures:
         images shared by both); each later one is one octave at half the resolution.
         """
         k = math.sqrt(2.0)  # two layers per octave (SIFT_LAYERS)
-        g = _blur(img, math.sqrt(_LITE_SIGMA0**2 - 0.25))  # camera: 0.5
         res, sb, n_oct = 1.0, _LITE_SIGMA0, 2
-        while min(g.shape) >= 16:
+        shape, prev = img.shape, None
+        while min(shape) >= 16:
             n = 2 * n_oct + 3
-            gs = np.empty((n, *g.shape), np.float32)
-            gs[0] = g
+            gs = np.empty((n, *shape), np.float32)
+            # the first image written in place: blurred (camera: sigma 0.5), or decimated
+            # from the previous stack
+            if prev is None:
+                _blur(img, math.sqrt(_LITE_SIGMA0**2 - 0.25), gs[0])
+            else:
+                gs[0] = prev[::2, ::2]
             sig = [sb]
             for i in range(1, n):
                 sig.append(sb * k**i)
                 _blur(gs[i - 1], math.sqrt(sig[-1] ** 2 - sig[-2] ** 2), gs[i])
             yield res, sig, gs, range(1, 2 * n_oct + 1)
-            g = np.ascontiguousarray(gs[2 * n_oct][::2, ::2])
+            prev = gs[2 * n_oct]
+            shape = prev[::2, ::2].shape
             sb, res, n_oct = sig[2 * n_oct] / 2, res / 2, 1
 
     def detect_and_compute(self, g: np.ndarray, mask: np.ndarray | None = None):
@@ -517,13 +612,7 @@ class LiteFeatures:
         thr0 = 0.25 * self.contrast  # SIFT's pre-test: 0.5 * contrast / layers
         found, layers = [], []
         for res, sig, gs, ext in self._stacks(img):
-            ad = np.empty((len(gs) - 1, *gs.shape[1:]), np.float32)
-            mx = np.empty_like(ad)
-            for j in range(len(gs) - 1):
-                cv2.absdiff(gs[j + 1], gs[j], dst=ad[j])
-                cv2.dilate(ad[j], _KER3, dst=mx[j])
-            E = _lite_extrema(gs, ad, mx, ext.start, ext.stop - 1, thr0, self.contrast,
-                              self.edge)
+            E = _lite_extrema(gs, ext.start, ext.stop - 1, thr0, self.contrast, self.edge)
             if not len(E):
                 continue
             li = E[:, 4].astype(np.int64)
@@ -532,12 +621,14 @@ class LiteFeatures:
             remap = np.full(len(sig), -1, np.int64)
             remap[used] = np.arange(len(layers), len(layers) + len(used))
             layers.extend(gs[u] for u in used)
-            # found per layer (as the layer order of ``layers``), row-major in each
-            by_layer = np.argsort(li, kind="stable")
-            E, s, li = E[by_layer], s[by_layer], li[by_layer]
-            found.append(np.column_stack([E[:, 0] / res, E[:, 1] / res, 2 * s / res, E[:, 3],
-                                          remap[li], s, E[:, 0], E[:, 1]]))
-        K = np.vstack(found).astype(np.float32) if found else np.zeros((0, 8), np.float32)
+            # found per layer (as the layer order of ``layers``), row-major in each: the
+            # kernel's order
+            F = np.empty((len(E), 8), np.float32)
+            F[:, 0], F[:, 1], F[:, 2] = E[:, 0] / res, E[:, 1] / res, 2 * s / res
+            F[:, 3], F[:, 4], F[:, 5] = E[:, 3], remap[li], s
+            F[:, 6:] = E[:, :2]
+            found.append(F)
+        K = np.vstack(found) if found else np.zeros((0, 8), np.float32)
         return K, layers
 
     def _describe(self, K: np.ndarray, layers: list[np.ndarray]):
@@ -555,15 +646,7 @@ class LiteFeatures:
                             _LITE_OGRID)
         smp = _remap_by_layer(layers, mx, my, np.searchsorted(lp, nl))
         hist = _lite_orientation_hist(smp.reshape(n, no, no), _LITE_OW)
-        hs = hist @ smooth
-        left, right = np.roll(hs, 1, 1), np.roll(hs, -1, 1)
-        peak = (hs > left) & (hs > right) & (hs >= 0.8 * hs.max(axis=1, keepdims=True))
-        pk, pb = np.nonzero(peak)
-        lv, cv, rv = left[pk, pb], hs[pk, pb], right[pk, pb]
-        den = lv - 2 * cv + rv
-        safe = np.abs(den) > 1e-12
-        frac = np.where(safe, 0.5 * (lv - rv) / np.where(safe, den, 1.0), 0.0)
-        theta = ((pb + frac) * (2 * np.pi / 36)).astype(np.float32)  # image axes, y down
+        pk, pb, theta = _orientation_peaks(hist @ smooth)  # image axes, y down
         hw = 3.0 * sig[pk]  # SIFT's cell width: 3 sigma
         hc = (hw * np.cos(theta)).astype(np.float32)
         hsn = (hw * np.sin(theta)).astype(np.float32)
@@ -920,15 +1003,17 @@ def _ivf_scan(Qq, Q, Xq, X, ids, offs, cdist, c2, n_probe, k, kq):
     of smallest ``cdist + c2`` (its squared distances to the lists' centroids, less
     its squared norm: ``-2 q.c`` and ``|c|^2``).
 
-    Candidates are ranked on int8 codes (``Qq``, ``Xq``: a quarter of the memory
-    traffic of float32), the ``kq`` best by code distance are re-ranked on the float
-    vectors. The lists are visited in turn, each with all the queries that probe it, so
-    that every list is read from memory once per call. Returns (nq, k) int32 indices
+    Candidates are ranked on int8 codes (``Xq``, flat, each list's block (dc, members)
+    row-major: a quarter of the memory traffic of float32; the queries' codes ``Qq`` the
+    same integers as float32, converted once rather than for every candidate), the ``kq``
+    best by code distance are re-ranked on the float vectors. The lists are visited in
+    turn, each with all the queries that probe it, so that every list is read from memory
+    once per call. Returns (nq, k) int32 indices
     (-1: fewer found) and float32 squared L2 distances (inf), nearest first, as
     FLANN's ``knnSearch``.
     """
     nq, d = Q.shape
-    dc = Xq.shape[1]
+    dc = Qq.shape[1]
     n_lists = cdist.shape[1]
     n_probe = min(n_probe, n_lists)
     # 1. the n_probe nearest centroids of every query (insertion into a short list)
@@ -962,26 +1047,39 @@ def _ivf_scan(Qq, Q, Xq, X, ids, offs, cdist, c2, n_probe, k, kq):
             c = pl[q, p]
             qs[fill[c]] = q
             fill[c] += 1
-    # 3. list by list: code distances, the kq best per query
+    # 3. list by list: code distances, the kq best per query. The codes of a list are
+    # stored dimension by dimension, so that the distances to all its members are
+    # computed together (vectorised across members, no horizontal sums), then selected in
+    # a second pass (the branches kept out of the arithmetic): 12 % faster than member by
+    # member
     ci = np.zeros((nq, kq), np.int64)
     cd = np.zeros((nq, kq), np.float32)
     n_c = np.zeros(nq, np.int64)
+    big = 1
+    for c in range(n_lists):
+        big = max(big, offs[c + 1] - offs[c])
+    buf = np.empty(big, np.float32)
     for c in range(n_lists):
         a0, a1 = offs[c], offs[c + 1]
+        nm = a1 - a0
+        blk = Xq[a0 * dc : a1 * dc].reshape(dc, nm)
+        dist = buf[:nm]
         for t_ in range(cnt[c], cnt[c + 1]):
             q = qs[t_]
             qrow = Qq[q]
+            # in float32 (exact: integers below 2^24), 8 or 16 to a vector; numba widens
+            # integer arithmetic to 64 bits
+            dist[:] = 0.0
+            for j in range(dc):
+                qj = qrow[j]
+                xr = blk[j]
+                for m in range(nm):
+                    t = qj - np.float32(xr[m])
+                    dist[m] += t * t
             nc = n_c[q]
             worst = cd[q, kq - 1] if nc == kq else np.float32(np.inf)
-            for m in range(a0, a1):
-                xrow = Xq[m]
-                # in float32 (exact: integers below 2^24), 8 or 16 to a vector; numba
-                # widens integer arithmetic to 64 bits
-                acc = np.float32(0.0)
-                for j in range(dc):
-                    t = np.float32(qrow[j]) - np.float32(xrow[j])
-                    acc += t * t
-                sc = acc
+            for m in range(nm):
+                sc = dist[m]
                 if nc < kq or sc < worst:
                     pos = nc if nc < kq else kq - 1
                     while pos > 0 and cd[q, pos - 1] > sc:
@@ -989,7 +1087,7 @@ def _ivf_scan(Qq, Q, Xq, X, ids, offs, cdist, c2, n_probe, k, kq):
                         ci[q, pos] = ci[q, pos - 1]
                         pos -= 1
                     cd[q, pos] = sc
-                    ci[q, pos] = m
+                    ci[q, pos] = a0 + m
                     if nc < kq:
                         nc += 1
                     if nc == kq:
@@ -1069,7 +1167,10 @@ class _IVFIndex:
             self.mean, self.rot = None, None
         Y = self._project(X)
         self.scale = np.float32(127.0 / max(float(np.abs(Y).max()), 1e-12))
-        self.codes = self._quantise(self._project(self.data))
+        codes = self._quantise(self._project(self.data))
+        # each list's codes dimension by dimension (see :func:`_ivf_scan`)
+        bounds = zip(self.offsets[:-1].tolist(), self.offsets[1:].tolist(), strict=True)
+        self.codes = np.concatenate([codes[a:b].T.ravel() for a, b in bounds])
         self.probes = max(1, min(int(probes), C))
         self.extra = int(extra)  # candidates re-ranked beyond k
 
@@ -1090,8 +1191,9 @@ class _IVFIndex:
     def knnSearch(self, q, k, params=None):  # noqa: N802 - FLANN's name
         q = np.ascontiguousarray(q, np.float32)
         d = q @ self._neg2c  # -2 q.c (the scan adds |c|^2)
-        return _ivf_scan(self._quantise(self._project(q)), q, self.codes, self.data, self.ids,
-                         self.offsets, d, self._c2, self.probes, int(k), int(k) + self.extra)
+        qq = self._quantise(self._project(q)).astype(np.float32)
+        return _ivf_scan(qq, q, self.codes, self.data, self.ids, self.offsets, d, self._c2,
+                         self.probes, int(k), int(k) + self.extra)
 
 
 def _template_attrs(t: Template) -> np.ndarray:
@@ -1662,7 +1764,9 @@ class KeypointDetector:
 
         Frame descriptors (strongest keypoints first) are looked up in chunks of
         ``QUERY_CHUNK``; past ``deadline`` the remaining ones are left out, so that the
-        frame budget holds (the first chunk always runs).
+        frame budget holds (the first chunk always runs). Without a deadline the IVF
+        index takes them all in one call (the same neighbours): every list is then read
+        once per frame, not once per chunk (15 % less lookup time for ~560 descriptors).
         """
         if self._index is None:
             self._build_index()
@@ -1673,7 +1777,10 @@ class KeypointDetector:
             return []
         q = np.ascontiguousarray(fdesc)
         parts = []
-        for a in range(0, len(q), QUERY_CHUNK):
+        chunk = QUERY_CHUNK
+        if deadline is None and self._index_kind() == "ivf":
+            chunk = max(1, len(q))
+        for a in range(0, len(q), chunk):
             # with guarantee_first, the first chunk runs even late (a slow machine still
             # finds the most salient objects); strictly, nothing starts after the deadline
             late = deadline is not None and time.perf_counter() > deadline
@@ -1682,7 +1789,7 @@ class KeypointDetector:
                     stats.out_of_time = True
                     stats.queries_skipped = len(q) - a
                 break
-            parts.append(self._index.knnSearch(q[a : a + QUERY_CHUNK], k,
+            parts.append(self._index.knnSearch(q[a : a + chunk], k,
                                                params={"checks": self.checks}))
         if not parts:
             return []
