@@ -70,10 +70,12 @@ def learn_objects_command(
     method: Annotated[str, typer.Option(help="Keypoints: 'sift', 'lite' (about half of "
                                              "SIFT's CPU) or 'orb'.")] = "sift",
     p: Annotated[float, typer.Option("--p", help="Visual attention scale.")] = 0.4,
-    config: Annotated[str, typer.Option(help="Perception parameters: 'robot-mbd' (objects "
-                                        "anywhere in view; 'robot' without the "
-                                        "boundary-connectivity factor and the split), "
-                                        "'default' or 'thesis'.")] = "robot-mbd",
+    config: Annotated[str | None, typer.Option(
+        help="Perception parameters: 'robot-mbd' (objects anywhere in view; the default "
+        "for images, video and camera), 'robot' (without the boundary-connectivity factor "
+        "and the split), 'default' (with a centre prior: the default for --sim, where the "
+        "robot looks at what it is shown; measured best there) or 'thesis'.",
+        show_default=False)] = None,
     every: Annotated[int, typer.Option(help="Video/camera: use every k-th frame.")] = 1,
     max_frames: Annotated[int | None, typer.Option(help="Stop after this many new "
                                                    "frames.")] = None,
@@ -107,6 +109,8 @@ def learn_objects_command(
         raise ParameterError(f"--every must be >= 1, got {every}")
     mem = Memory(memory)  # first: a foreign or damaged file is refused before any work
     try:
+        if config is None:
+            config = "default" if sim is not None else "robot-mbd"
         _learn(mem, memory, images, video, camera, out, min_members, method, p, config,
                every, max_frames, budget_ms, quiet, cascade, (sim, sim_photos, seed))
     finally:
