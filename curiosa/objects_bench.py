@@ -54,6 +54,7 @@ Measures
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -70,6 +71,7 @@ from .detectors.keypoints import KeypointDetector, draw_detections, train_object
 from .errors import DatasetError, ParameterError
 from .extraction import Fragment, extract_objects
 from .grouping import FragmentGrouper
+from .robot import Context, SimulatedWorld, object_catalogue  # pybullet loads on first use
 from .scenes import (
     Placed,
     Scene,
@@ -458,8 +460,6 @@ def _sim_rooms(walls: list[str], n: int, rng: np.random.Generator) -> list:
     """``n`` rooms: 10 wall photographs each, a table and floor colour, and in a third of
     them a photograph laid on the table as a cloth (clutter under the objects, not only
     behind them)."""
-    from .robot import Context
-
     rooms = []
     for _ in range(n):
         k = rng.choice(len(walls), min(11, len(walls)), replace=False)
@@ -473,8 +473,6 @@ def _sim_rooms(walls: list[str], n: int, rng: np.random.Generator) -> list:
 
 def _sim_context(rooms: list, rng: np.random.Generator):
     """One of ``rooms``, under a light of random direction and strength."""
-    import dataclasses
-
     light = (float(rng.uniform(-1, 1)), float(rng.uniform(-1.5, 0.5)),
              float(rng.uniform(1.0, 2.5)))
     return dataclasses.replace(rooms[int(rng.integers(len(rooms)))], light_direction=light,
@@ -570,8 +568,6 @@ def sim_bench_scenes(photos, n_objects: int = 20, n_pool: int = 20, seed: int = 
     Returns the tuple of :func:`bench_scenes` (``views`` and ``bg_test`` are None);
     scene objects carry their visible masks (occlusion included).
     """
-    from .robot import SimulatedWorld, object_catalogue
-
     rng = np.random.default_rng(seed)
     photos = [str(p) for p in photos]
     order = rng.permutation(len(photos))

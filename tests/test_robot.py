@@ -98,7 +98,7 @@ def test_occlusion_is_in_the_truth(world):
 def test_every_kind_stands_on_the_table(world, kind):
     spec = ObjectSpec(kind, kind, (0.1, 0.1, 0.1), color=(0.2, 0.4, 0.9))
     world.place(spec, 0.0, 0.1)
-    world.look_at((0.0, 0.1), 0.35, 0.0, 0.0 + 0.02)  # eye near the table: see its foot
+    world.look_at((0.0, 0.1), 0.35, 0.0, 0.02)  # eye near the table: see its foot
     m = world.observe().truth["labels"] == 1
     assert m.sum() > 800
     # seen from 2 cm above the table top, an object standing on it reaches the horizon
