@@ -9,7 +9,8 @@ For every frame:
 3. **grouping** — the fragments join groups (Algorithm 1, :mod:`curiosa.grouping`);
 4. **learning** — every group that has reached ``min_members`` fragments gets a keypoint
    detector trained from its fragments (and, with ``cascade=True``, a cascade whose
-   negatives are the group's recent frames with the object painted black), retrained
+   negatives are the group's recent frames with the object painted black and other recent
+   frames with everything cut from them painted black), retrained
    whenever the group has grown by the factor ``retrain_growth`` since the last training.
 
 Steps 2–4 of one frame and the detections of step 1 are one transaction of the
@@ -61,13 +62,16 @@ def cascade_trainer():
     return train_cascade
 
 
+#: Kind under which a group's cascade is stored in the memory.
+CASCADE_KIND = "cascade-opencv-xml"
+
+#: Recent frames (all cut-outs painted black) kept as every cascade's extra negatives.
+CASCADE_OTHER_FRAMES = 60
+
 #: Cascade training parameters of the on-line loop. Smaller than those of
 #: ``curiosa bench objects --cascade`` (2000 positives, upsampled negatives, 20 stages,
 #: minutes per object) so that a learning step holds the memory for at most about a
 #: minute; ``ObjectLearner(cascade_params=...)`` overrides any of them.
-#: Kind under which a group's cascade is stored in the memory.
-CASCADE_KIND = "cascade-opencv-xml"
-
 LOOP_CASCADE_PARAMS: dict = {
     "n_positives": 500,
     "n_stages": 16,
@@ -191,6 +195,9 @@ class ObjectLearner:
                 raise ParameterError(f"cascade_params: {exc}") from None
         self.detector = KeypointDetector(method, budget_ms=budget_ms, threads=threads)
         self._negatives: dict[int, deque] = {}  # cascade only: recent blacked-out frames
+        # cascade only: recent frames with every fragment painted black (unlabelled frames
+        # may show any object; only what was cut out can be removed)
+        self._background: deque = deque(maxlen=CASCADE_OTHER_FRAMES)
         self._new_cascades: dict[int, str] = {}  # trained in this step, loaded after it
         self.trained_at: dict[int, int] = {}
         for row in memory.detectors(self.kind):
@@ -231,14 +238,13 @@ class ObjectLearner:
 
     def _cascade_negatives(self, group_id: int) -> list[np.ndarray]:
         # the thesis's negatives: the group's recent source frames with the object painted
-        # black (kept in RAM only, so none after a restart); and the fragments of the
-        # other large groups, the other objects it must not be taken for
-        negs = list(self._negatives.get(group_id, ()))
-        others = sorted((g for g in self.memory.grouper.groups_ if g.id != group_id),
-                        key=len, reverse=True)[:20]
-        for g in others:
-            negs += [c for c, _ in self.memory.fragment_images(g.id, limit=3)]
-        return negs
+        # black; and other recent frames with all their cut-outs painted black (both kept
+        # in RAM only, so none after a restart). Other groups' fragments are not used: an
+        # object's sessions often form several groups (measured in `bench objects
+        # --group-cascades`, README), and they did not stop a cascade firing on a
+        # similar object (session 5).
+        own = self._negatives.get(group_id, ())
+        return list(own) + list(self._background)
 
     def _train_cascade(self, group_id: int, pairs) -> bool:
         negatives = self._cascade_negatives(group_id)
@@ -286,11 +292,14 @@ class ObjectLearner:
         with self.memory.step(info={"image_id": image_id}):
             gids = self.memory.add_fragments(frags, image_id, source, shape=image.shape[:2])
             if self.cascade:
+                bg = image.copy()
                 for f, gid in zip(frags, gids, strict=True):
                     x, y, w, h = f.bbox
                     neg = image.copy()
                     neg[y : y + h, x : x + w] = 0
+                    bg[y : y + h, x : x + w] = 0
                     self._negatives.setdefault(gid, deque(maxlen=20)).append(neg)
+                self._background.append(bg)
             for d in dets:
                 self.memory.add_observation(
                     "detection",

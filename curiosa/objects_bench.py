@@ -33,6 +33,14 @@ Measures
   wrong place), counted per (test image, learned object) pair over the positive and
   negative test scenes. The detection rate is over all learned objects (an object without
   a detector misses all its views) and, in brackets, over those with a detector.
+* **Cascade detection** (thesis 81.3 %, ``cascades=True``, full pipeline only): a
+  Viola–Jones cascade per learned object, trained from its largest detector group
+  (positives: the group's fragments; negatives: their source frames with the fragment
+  painted black, and other learning frames with everything cut from them painted black).
+  Per test frame each cascade reports its best window (most neighbours), at 3, 12 and 24
+  neighbours, over all window sizes or only within ``CASCADE_SIZE_RANGE`` of the size it
+  was learned at ("sized"); hits and false positives as for the keypoints. Also "SIFT or
+  cascade": the union of both detectors' reports.
 * Two pipelines: **full** (curiosa's extraction -> grouping -> detectors, unsupervised) and
   **oracle extraction** (the target's true cut-out is the only fragment: grouping and
   detectors measured free of the extraction's current quality).
@@ -71,6 +79,7 @@ from .detectors.keypoints import KeypointDetector, draw_detections, train_object
 from .errors import DatasetError, ParameterError
 from .extraction import Fragment, extract_objects
 from .grouping import FragmentGrouper
+from .learning import CASCADE_OTHER_FRAMES
 from .robot import Context, SimulatedWorld, object_catalogue  # pybullet loads on first use
 from .scenes import (
     Placed,
@@ -180,10 +189,12 @@ TEXTURED_KEYPOINTS = 50  # mean keypoints per template of a "textured" object
 CPU_REPEATS = 2  # full searches per frame and variant in the frame-budget test (least kept)
 
 
-def _evaluate(det: KeypointDetector, gid_obj: dict[int, int], tests, learned: list[int],
-              budget_ms=None, detections=None, times=None) -> dict:
+def _evaluate(det: KeypointDetector | None, gid_obj: dict[int, int], tests,
+              learned: list[int], budget_ms=None, detections=None, times=None,
+              record: list | None = None) -> dict:
     """Detection measures of ``det`` on ``tests``; with ``detections`` (and ``times``, ms),
-    those of an earlier run, one list per test, instead of running it."""
+    those of an earlier run, one list per test, instead of running it (``det`` may then be
+    None: no texture figures). ``record`` receives each test's detections."""
     hits = Counter()
     fp = 0
     n_pos = Counter()
@@ -196,6 +207,8 @@ def _evaluate(det: KeypointDetector, gid_obj: dict[int, int], tests, learned: li
         else:
             ds = detections[i]
             ms.append(times[i] if times is not None else 0.0)
+        if record is not None:
+            record.append(list(ds))
         if target is not None:
             n_pos[target] += 1
         got = set()
@@ -213,7 +226,7 @@ def _evaluate(det: KeypointDetector, gid_obj: dict[int, int], tests, learned: li
         for o in got:
             hits[o] += 1
     texture: dict[int, float] = {}
-    for gid, obj in gid_obj.items():
+    for gid, obj in gid_obj.items() if det is not None else ():
         m = det.models.get(gid)
         if m is not None and m.templates:
             texture[obj] = max(texture.get(obj, 0.0), m.n_keypoints / len(m.templates))
@@ -239,8 +252,151 @@ def _evaluate(det: KeypointDetector, gid_obj: dict[int, int], tests, learned: li
     }
 
 
+#: Cascade training of ``run_objects_bench(cascades=True)``: the learning loop's
+#: parameters (:data:`curiosa.learning.LOOP_CASCADE_PARAMS`) with a cap of 20 stages
+#: instead of its 16 stages or 90 s, so that a run does not depend on the machine's load.
+BENCH_CASCADE_PARAMS: dict = {"max_training_time": None, "n_stages": 20}
+#: "sized" cascade detections keep windows within this factor of the learned size
+CASCADE_SIZE_RANGE = 1.6
+CASCADE_NEIGHBOURS = (3, 12, 24)  # detectMultiScale's default; cascade.md's thesis point; stricter
+
+
+def _group_cascades(grouper, big: dict[int, int], learn_scenes, params: dict,
+                    progress: bool, other_frames: int | None = None
+                    ) -> tuple[dict, dict]:
+    """A Viola–Jones cascade for every detector group. Positives: the group's fragments,
+    augmented. Negatives: the source frames of its fragments with the fragment's box
+    painted black (the thesis's choice), and up to ``other_frames`` of the other learning
+    frames (evenly spaced) with *every* fragment cut from them painted black, since an
+    unlabelled frame may show the object and only what was cut out can be removed.
+    Returns ``{gid: cv2.CascadeClassifier}`` and a training report."""
+    from .detectors.cascade import train_cascade
+    from .learning import LOOP_CASCADE_PARAMS, load_cascade
+
+    if other_frames is None:
+        other_frames = CASCADE_OTHER_FRAMES
+    kw = {**LOOP_CASCADE_PARAMS, **params, "progress": False}
+    scenes = {f"learn{k}": s for k, (s, _t) in enumerate(learn_scenes)}
+    cut: dict[str, list] = {}
+    for g in grouper.groups_:
+        for m in g.members:
+            cut.setdefault(m.image_id, []).append(m.bbox)
+
+    def blacked(image_id, boxes):
+        img = scenes[image_id].image.copy()
+        for x, y, w, h in boxes:
+            img[y : y + h, x : x + w] = 0
+        return img
+
+    cascades, report = {}, {}
+    it = sorted(big)
+    if progress:
+        from tqdm import tqdm
+
+        it = tqdm(it, desc="training cascades", unit="group", leave=False)
+    for gid in it:
+        g = grouper.group(gid)
+        negatives = [blacked(m.image_id, [m.bbox]) for m in g.members]
+        rest = [i for i in scenes if i not in g.image_ids]
+        if other_frames and rest:
+            pick = np.linspace(0, len(rest) - 1, min(other_frames, len(rest))).astype(int)
+            negatives += [blacked(rest[i], cut.get(rest[i], [])) for i in pick]
+        tr = train_cascade([m.crop for m in g.members], [m.mask for m in g.members],
+                           negatives, random_state=gid, **kw)
+        cascades[gid] = load_cascade(tr.to_xml_string())
+        report[gid] = {"stages": len(tr.stages_), "weak": sum(len(st) for st, _ in tr.stages_),
+                       "training_s": round(tr.training_time_, 1),
+                       "negative_frames": len(negatives)}
+    return cascades, report
+
+
+def _cascade_detections(cascades: dict, tests, neighbours=CASCADE_NEIGHBOURS,
+                        sizes: dict | None = None):
+    """Each cascade's best window per test (the group of raw windows with most
+    neighbours, as ``detectMultiScale`` groups them; an object is in a frame at most
+    once), for every neighbour threshold, and with ``sizes`` ({gid: (smallest, largest)
+    window side}) also keeping only windows of those sizes (key ``(k, True)``; all sizes:
+    ``(k, False)``). Returns the detections per key and test, and the ms per frame of all
+    cascades."""
+    from .learning import CascadeDetection
+
+    keys = [(k, False) for k in neighbours] + ([(k, True) for k in neighbours] if sizes else [])
+    out: dict = {key: [] for key in keys}
+    ms = []
+    for s, _target in tests:
+        g = cv2.cvtColor(s.image, cv2.COLOR_RGB2GRAY)
+        per: dict = {key: [] for key in keys}
+        t0 = time.perf_counter()
+        for gid, cc in cascades.items():
+            raw = np.asarray(cc.detectMultiScale(g, 1.1, 0)).reshape(-1, 4)
+            for k, sized in keys:
+                r = raw
+                if sized:
+                    lo, hi = sizes[gid]
+                    r = raw[(raw[:, 2] >= lo) & (raw[:, 2] <= hi)]
+                if not len(r):
+                    continue
+                boxes, weights = cv2.groupRectangles([tuple(int(v) for v in b) for b in r],
+                                                     int(k), 0.2)
+                boxes = np.asarray(boxes).reshape(-1, 4)
+                if len(boxes):
+                    best = int(np.argmax(np.asarray(weights).ravel()))
+                    per[(k, sized)].append(
+                        CascadeDetection(gid, tuple(int(v) for v in boxes[best])))
+        ms.append((time.perf_counter() - t0) * 1000.0)
+        for key in keys:
+            out[key].append(per[key])
+    return out, ms
+
+
+def _learned_sizes(grouper, gids, margin: float, factor: float = CASCADE_SIZE_RANGE) -> dict:
+    """Window sides a group's object is expected at: its fragments' median larger side
+    (plus the window's free ``margin`` on both sides), divided and multiplied by
+    ``factor``."""
+    margin = 1.0 + 2.0 * margin
+    out = {}
+    for gid in gids:
+        side = float(np.median([max(m.bbox[2], m.bbox[3]) for m in grouper.group(gid).members]))
+        out[gid] = (side * margin / factor, side * margin * factor)
+    return out
+
+
+def _cascade_measures(grouper, big, learn_scenes, tests, learned, params, keypoint_runs,
+                      progress) -> dict:
+    """The cascades' detection measures (``cascade-<k>`` for each neighbour threshold) and
+    those of keypoints or cascade together (``<method>+cascade-<k>``). One cascade per
+    learned object, from its largest detector group (training is slow: about 1.5 minutes
+    per cascade on this machine)."""
+    t0 = time.perf_counter()
+    largest: dict[int, int] = {}  # object -> its largest detector group
+    for gid, obj in big.items():
+        if obj not in largest or len(grouper.group(gid)) > len(grouper.group(largest[obj])):
+            largest[obj] = gid
+    big = {gid: obj for obj, gid in largest.items()}
+    cascades, report = _group_cascades(grouper, big, learn_scenes, params, progress)
+    train_s = time.perf_counter() - t0
+    gid_obj = {gid: big[gid] for gid in cascades}
+    from .learning import LOOP_CASCADE_PARAMS
+
+    margin = {**LOOP_CASCADE_PARAMS, **params}.get("margin", 0.08)
+    per_k, ms = _cascade_detections(cascades, tests,
+                                    sizes=_learned_sizes(grouper, cascades, margin))
+    res: dict = {}
+    for (k, sized), dets in per_k.items():
+        r = _evaluate(None, gid_obj, tests, learned, detections=dets, times=ms)
+        r["training_s_total"] = round(train_s, 1)
+        r["training"] = {str(g): v for g, v in report.items()}
+        k = f"{k}-sized" if sized else k
+        res[f"cascade-{k}"] = r
+        for method, (kp_gid_obj, kp_dets) in keypoint_runs.items():
+            both = [a + b for a, b in zip(kp_dets, dets, strict=True)]
+            res[f"{method}+cascade-{k}"] = _evaluate(None, {**kp_gid_obj, **gid_obj}, tests,
+                                                     learned, detections=both)
+    return res
+
+
 def _run_pipeline(kind, learn_scenes, tests, learned, views, config, p, min_members,
-                  methods, progress):
+                  methods, progress, cascade_params: dict | None = None):
     grouper = FragmentGrouper()
     labels: dict[int, list[int]] = {}
     ok = strict = 0
@@ -274,10 +430,17 @@ def _run_pipeline(kind, learn_scenes, tests, learned, views, config, p, min_memb
     res["grouping"] = gm
     res["detectors"] = {}
     dets = {}
+    kp_runs = {}
     for method in methods:
         det, gid_obj = _train_detectors(grouper, big, method)
-        res["detectors"][method] = _evaluate(det, gid_obj, tests, learned)
+        rec: list = []
+        res["detectors"][method] = _evaluate(det, gid_obj, tests, learned, record=rec)
         dets[method] = (det, gid_obj)
+        kp_runs[method] = (gid_obj, rec)
+    if cascade_params is not None:
+        res["cascades"] = _cascade_measures(grouper, big, learn_scenes, tests, learned,
+                                            cascade_params, {methods[0]: kp_runs[methods[0]]},
+                                            progress)
     return res, grouper, labels, dets
 
 
@@ -609,7 +772,8 @@ def run_objects_bench(coil, backgrounds, n_objects: int = 20, n_scale: int = 50,
                       seed: int = 0, config: str = "robot-mbd", p: float = 0.4,
                       out="bench/results", min_members: int = 5, n_negatives: int = 100,
                       methods=("sift", "lite", "orb"), progress: bool = True,
-                      world: str = "coil") -> dict:
+                      world: str = "coil", cascades: bool = False,
+                      cascade_params: dict | None = None) -> dict:
     """Run the whole benchmark; write ``objects.md``, ``objects.json`` and
     ``objects_gallery.png`` to ``out`` (``objects-sim.*`` for ``world="sim"``); return
     the results (with a ``summary`` line).
@@ -618,6 +782,11 @@ def run_objects_bench(coil, backgrounds, n_objects: int = 20, n_scale: int = 50,
     (:func:`bench_scenes`); ``world="sim"`` renders the simulator's room
     (:func:`sim_bench_scenes`; the photographs texture the objects and the walls, and
     the 50-object frame-budget test, a COIL one, is not run).
+
+    ``cascades``: also train a Viola–Jones cascade for every learned object of the full
+    pipeline that has a detector group (:func:`_group_cascades`, :data:`BENCH_CASCADE_PARAMS`,
+    ``cascade_params`` overriding them; about 1.5 minutes each) and measure it alone and
+    together with the first keypoint method.
     """
     if world not in ("coil", "sim"):
         raise ParameterError(f"world must be 'coil' or 'sim', got {world!r}")
@@ -640,8 +809,11 @@ def run_objects_bench(coil, backgrounds, n_objects: int = 20, n_scale: int = 50,
             "world": world,
         }
     }
+    cp = {**BENCH_CASCADE_PARAMS, **(cascade_params or {})} if cascades else None
+    if cp is not None:
+        results["protocol"]["cascade_params"] = cp
     full, grouper, labels, dets = _run_pipeline("full", learn_scenes, tests, learned, views,
-                                                config, p, min_members, methods, progress)
+                                                config, p, min_members, methods, progress, cp)
     results["full"] = full
     oracle, ogrouper, olabels, odets = _run_pipeline("oracle", learn_scenes, tests, learned,
                                                      views, config, p, min_members, methods,
@@ -738,6 +910,7 @@ def _markdown(r: dict, methods) -> str:
                      f"{fd['false_positive_pct']} | {od['false_positive_pct']} |")
         lines.append(f"| {m}: ms per frame, detection (2 threads, no budget) | – | "
                      f"{fd['ms_per_frame_mean']} | {od['ms_per_frame_mean']} |")
+    lines += _cascade_rows(f, o)
     fb = r.get("frame_budget")
     if fb is None:
         return "\n".join(lines + _markdown_tail(r, methods, sim))
@@ -773,6 +946,32 @@ def _markdown(r: dict, methods) -> str:
                      f"{b['detection_pct_no_budget']} | "
                      f"{b.get('false_positive_pct_no_budget', '–')} |")
     return "\n".join(lines + _markdown_tail(r, methods, sim))
+
+
+def _cascade_rows(f: dict, o: dict) -> list[str]:
+    if "cascades" not in f:
+        return []
+    rows = []
+    for name, fd in f["cascades"].items():
+        od = o.get("cascades", {}).get(name, {})
+        k = name.split("cascade-", 1)[1]
+        sized = k.endswith("-sized")
+        k = k.removesuffix("-sized")
+        at = f"{k} neighbours" + (f", learned size ±{CASCADE_SIZE_RANGE}×" if sized else "")
+        what = (f"Viola–Jones cascade, {at}" if name.startswith("cascade")
+                else f"{name.split('+')[0]} or cascade ({at})")
+        thesis = "81.3" if name.startswith("cascade") else "–"
+        key = "detection_pct_objects_with_detector"
+        rows.append(f"| {what}: detection on held-out views (%) [objects with a detector] | "
+                    f"{thesis} | {fd['detection_pct']} [{fd[key]}] | "
+                    f"{od.get('detection_pct', '–')} [{od.get(key, '–')}] |")
+        rows.append(f"| {what}: false positives (% of image x object pairs) | 0.5 | "
+                    f"{fd['false_positive_pct']} | {od.get('false_positive_pct', '–')} |")
+        if name.startswith("cascade") and k == str(CASCADE_NEIGHBOURS[0]) and not sized:
+            rows.append(f"| cascades: training s (all groups) / ms per frame (all cascades) | "
+                        f"– | {fd['training_s_total']} / {fd['ms_per_frame_mean']} | "
+                        f"{od.get('training_s_total', '–')} / {od.get('ms_per_frame_mean', '–')} |")
+    return rows
 
 
 def _markdown_tail(r: dict, methods, sim: bool) -> list[str]:

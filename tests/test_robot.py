@@ -180,7 +180,8 @@ def test_sim_bench_end_to_end(tmp_path):
 
     r = run_objects_bench(coil=None, backgrounds=[FIXTURES / "saliency_mini"], n_objects=2,
                           seed=0, out=tmp_path, n_negatives=4, methods=("sift",),
-                          progress=False, world="sim")
+                          progress=False, world="sim", cascades=True,
+                          cascade_params={"n_positives": 80, "n_stages": 3})
     for f in ("objects-sim.md", "objects-sim.json", "objects-sim_gallery.png"):
         assert (tmp_path / f).stat().st_size > 0
     saved = json.loads((tmp_path / "objects-sim.json").read_text())
@@ -191,6 +192,16 @@ def test_sim_bench_end_to_end(tmp_path):
     assert oracle["grouping"]["right_group_pct"] >= 90
     assert oracle["grouping"]["objects_with_detector_group"] >= 1
     assert "--world sim" in (tmp_path / "objects-sim.md").read_text()
+    # the cascades of the learned objects: alone, and with SIFT (which can only add hits)
+    cas = full["cascades"]
+    assert {"cascade-3", "cascade-12", "sift+cascade-3"} <= set(cas)
+    trained = cas["cascade-3"]["training"]
+    assert trained and all(1 <= t["stages"] <= 3 for t in trained.values())
+    n_hits = lambda d: sum(int(v.split("/")[0]) for v in d["per_object_hits"].values())  # noqa: E731
+    assert n_hits(cas["sift+cascade-3"]) >= max(n_hits(cas["cascade-3"]),
+                                                 n_hits(full["detectors"]["sift"]))
+    assert n_hits(cas["cascade-12"]) <= n_hits(cas["cascade-3"])  # stricter grouping
+    assert "Viola–Jones cascade, 3 neighbours" in (tmp_path / "objects-sim.md").read_text()
     with pytest.raises(ParameterError, match="world"):
         run_objects_bench(coil=None, backgrounds=[], world="mars", out=tmp_path)
 

@@ -229,6 +229,12 @@ def bench_objects_command(
                      "objects (comma-separated ids, e.g. 26,45,6,48; several minutes each); "
                      "writes cascade.md."),
     ] = "",
+    group_cascades: Annotated[
+        bool,
+        typer.Option(help="Also train a Viola-Jones cascade for every learned object the "
+                     "full pipeline has a detector group for (about 1.5 minutes each) and "
+                     "measure it on the same test frames, alone and together with SIFT."),
+    ] = False,
 ) -> None:
     """Object learning on COIL-100 views composited onto cluttered photographs, or
     (--world sim) on the simulator's table scenes.
@@ -252,7 +258,8 @@ def bench_objects_command(
         out = out / "objects-quick"
     res = run_objects_bench(coil=coil, backgrounds=backgrounds, n_objects=5 if quick else
                             objects, n_scale=10 if quick else scale_objects, seed=seed,
-                            config=config, p=p, out=out, progress=True, world=world)
+                            config=config, p=p, out=out, progress=True, world=world,
+                            cascades=group_cascades)
     typer.echo(res["summary"])
     if cascade_ids:
         from ..detectors.cascade import run_cascade_benchmark
