@@ -68,6 +68,22 @@ CASCADE_KIND = "cascade-opencv-xml"
 #: Recent frames (all cut-outs painted black) kept as every cascade's extra negatives.
 CASCADE_OTHER_FRAMES = 60
 
+#: Fragments taken from each other-object group as a cascade's negatives.
+CASCADE_GROUP_FRAGMENTS = 5
+
+
+def other_object_groups(group, groups, min_members: int = 2, max_distance: float = 0.35):
+    """The groups (of ``groups``, ``min_members`` fragments or more) taken for other
+    objects when training ``group``'s cascade: those whose chromaticity histogram is
+    farther from ``group``'s than the grouping's own threshold (histogram-intersection
+    distance ``max_distance``). An object seen in several tutor sessions often forms
+    several groups, which split on texture uniformity or shape rather than colour; so
+    same-coloured groups are left out of the negatives."""
+    gc = group.chroma
+    return [h for h in groups if h.id != group.id and len(h) >= min_members
+            and 1.0 - float(np.minimum(gc, h.chroma).sum()) >= max_distance]
+
+
 #: Cascade training parameters of the on-line loop. Smaller than those of
 #: ``curiosa bench objects --cascade`` (2000 positives, upsampled negatives, 20 stages,
 #: minutes per object) so that a learning step holds the memory for at most about a
@@ -238,13 +254,16 @@ class ObjectLearner:
 
     def _cascade_negatives(self, group_id: int) -> list[np.ndarray]:
         # the thesis's negatives: the group's recent source frames with the object painted
-        # black; and other recent frames with all their cut-outs painted black (both kept
-        # in RAM only, so none after a restart). Other groups' fragments are not used: an
-        # object's sessions often form several groups (measured in `bench objects
-        # --group-cascades`, README), and they did not stop a cascade firing on a
-        # similar object (session 5).
-        own = self._negatives.get(group_id, ())
-        return list(own) + list(self._background)
+        # black; other recent frames with all their cut-outs painted black (both kept in
+        # RAM only, so none after a restart); and the fragments of the groups of other
+        # colours, the other objects (same-coloured groups are often the same object seen
+        # in another session). Measured in `bench objects --group-cascades` (README).
+        negs = list(self._negatives.get(group_id, ())) + list(self._background)
+        g = self.memory.grouper.group(group_id)
+        for h in other_object_groups(g, self.memory.grouper.groups_):
+            negs += [c for c, _ in self.memory.fragment_images(h.id,
+                                                               limit=CASCADE_GROUP_FRAGMENTS)]
+        return negs
 
     def _train_cascade(self, group_id: int, pairs) -> bool:
         negatives = self._cascade_negatives(group_id)

@@ -79,7 +79,7 @@ from .detectors.keypoints import KeypointDetector, draw_detections, train_object
 from .errors import DatasetError, ParameterError
 from .extraction import Fragment, extract_objects
 from .grouping import FragmentGrouper
-from .learning import CASCADE_OTHER_FRAMES
+from .learning import CASCADE_GROUP_FRAGMENTS, CASCADE_OTHER_FRAMES, other_object_groups
 from .robot import Context, SimulatedWorld, object_catalogue  # pybullet loads on first use
 from .scenes import (
     Placed,
@@ -266,9 +266,11 @@ def _group_cascades(grouper, big: dict[int, int], learn_scenes, params: dict,
                     ) -> tuple[dict, dict]:
     """A Viola–Jones cascade for every detector group. Positives: the group's fragments,
     augmented. Negatives: the source frames of its fragments with the fragment's box
-    painted black (the thesis's choice), and up to ``other_frames`` of the other learning
+    painted black (the thesis's choice); up to ``other_frames`` of the other learning
     frames (evenly spaced) with *every* fragment cut from them painted black, since an
-    unlabelled frame may show the object and only what was cut out can be removed.
+    unlabelled frame may show the object and only what was cut out can be removed; and
+    the fragments of the other groups whose chromaticity differs from this one's
+    (:func:`curiosa.learning.other_object_groups`): the other objects.
     Returns ``{gid: cv2.CascadeClassifier}`` and a training report."""
     from .detectors.cascade import train_cascade
     from .learning import LOOP_CASCADE_PARAMS, load_cascade
@@ -301,6 +303,8 @@ def _group_cascades(grouper, big: dict[int, int], learn_scenes, params: dict,
         if other_frames and rest:
             pick = np.linspace(0, len(rest) - 1, min(other_frames, len(rest))).astype(int)
             negatives += [blacked(rest[i], cut.get(rest[i], [])) for i in pick]
+        for h in other_object_groups(g, grouper.groups_):
+            negatives += [m.crop for m in h.members[:CASCADE_GROUP_FRAGMENTS]]
         tr = train_cascade([m.crop for m in g.members], [m.mask for m in g.members],
                            negatives, random_state=gid, **kw)
         cascades[gid] = load_cascade(tr.to_xml_string())
@@ -314,7 +318,8 @@ def _cascade_detections(cascades: dict, tests, neighbours=CASCADE_NEIGHBOURS,
                         sizes: dict | None = None):
     """Each cascade's best window per test (the group of raw windows with most
     neighbours, as ``detectMultiScale`` groups them; an object is in a frame at most
-    once), for every neighbour threshold, and with ``sizes`` ({gid: (smallest, largest)
+    once; a window centred in a stronger one of another cascade is dropped), for every
+    neighbour threshold, and with ``sizes`` ({gid: (smallest, largest)
     window side}) also keeping only windows of those sizes (key ``(k, True)``; all sizes:
     ``(k, False)``). Returns the detections per key and test, and the ms per frame of all
     cascades."""
@@ -340,13 +345,26 @@ def _cascade_detections(cascades: dict, tests, neighbours=CASCADE_NEIGHBOURS,
                                                      int(k), 0.2)
                 boxes = np.asarray(boxes).reshape(-1, 4)
                 if len(boxes):
-                    best = int(np.argmax(np.asarray(weights).ravel()))
-                    per[(k, sized)].append(
-                        CascadeDetection(gid, tuple(int(v) for v in boxes[best])))
+                    w = np.asarray(weights).ravel()
+                    best = int(np.argmax(w))
+                    box = tuple(int(v) for v in boxes[best])
+                    per[(k, sized)].append((int(w[best]), CascadeDetection(gid, box)))
         ms.append((time.perf_counter() - t0) * 1000.0)
         for key in keys:
-            out[key].append(per[key])
+            out[key].append(_one_object_per_place(per[key]))
     return out, ms
+
+
+def _one_object_per_place(scored: list) -> list:
+    """Cascade windows, strongest (most neighbours) first, without those whose centre lies
+    in a stronger window of another cascade: one place shows one object."""
+    keep: list = []
+    for _w, d in sorted(scored, key=lambda t: -t[0]):
+        cx, cy = d.center
+        if not any(k.bbox[0] <= cx <= k.bbox[0] + k.bbox[2]
+                   and k.bbox[1] <= cy <= k.bbox[1] + k.bbox[3] for k in keep):
+            keep.append(d)
+    return keep
 
 
 def _learned_sizes(grouper, gids, margin: float, factor: float = CASCADE_SIZE_RANGE) -> dict:
