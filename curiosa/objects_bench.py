@@ -36,11 +36,13 @@ Measures
 * **Cascade detection** (thesis 81.3 %, ``cascades=True``, full pipeline only): a
   Viola–Jones cascade per learned object, trained from its largest detector group
   (positives: the group's fragments; negatives: their source frames with the fragment
-  painted black, and other learning frames with everything cut from them painted black).
-  Per test frame each cascade reports its best window (most neighbours), at 3, 12 and 24
-  neighbours, over all window sizes or only within ``CASCADE_SIZE_RANGE`` of the size it
-  was learned at ("sized"); hits and false positives as for the keypoints. Also "SIFT or
-  cascade": the union of both detectors' reports.
+  painted black, other learning frames with everything cut from them painted black, and
+  fragments of the groups of other colours). Per test frame each cascade reports its
+  best window (most neighbours; one object per place: a window centred in a stronger
+  one of another cascade is dropped), at 3, 12 and 24 neighbours, over all window sizes
+  or only within ``CASCADE_SIZE_RANGE`` of the size it was learned at ("sized"); hits and
+  false positives as for the keypoints. Also "SIFT or cascade": the union of both
+  detectors' reports.
 * Two pipelines: **full** (curiosa's extraction -> grouping -> detectors, unsupervised) and
   **oracle extraction** (the target's true cut-out is the only fragment: grouping and
   detectors measured free of the extraction's current quality).
@@ -975,7 +977,7 @@ def _cascade_rows(f: dict, o: dict) -> list[str]:
         k = name.split("cascade-", 1)[1]
         sized = k.endswith("-sized")
         k = k.removesuffix("-sized")
-        at = f"{k} neighbours" + (f", learned size ±{CASCADE_SIZE_RANGE}×" if sized else "")
+        at = f"{k} neighbours" + (f", learned size within {CASCADE_SIZE_RANGE}×" if sized else "")
         what = (f"Viola–Jones cascade, {at}" if name.startswith("cascade")
                 else f"{name.split('+')[0]} or cascade ({at})")
         thesis = "81.3" if name.startswith("cascade") else "–"
