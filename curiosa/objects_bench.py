@@ -810,6 +810,15 @@ def run_objects_bench(coil, backgrounds, n_objects: int = 20, n_scale: int = 50,
     """
     if world not in ("coil", "sim"):
         raise ParameterError(f"world must be 'coil' or 'sim', got {world!r}")
+    cp = {**BENCH_CASCADE_PARAMS, **(cascade_params or {})} if cascades else None
+    if cp is not None:  # named now, not after the pipeline's minutes of work
+        from .detectors.cascade import CascadeTrainer
+        from .learning import LOOP_CASCADE_PARAMS
+
+        try:
+            CascadeTrainer(**{**LOOP_CASCADE_PARAMS, **cp})._check_params()
+        except TypeError as exc:
+            raise ParameterError(f"cascade_params: {exc}") from None
     t_start = time.perf_counter()
     cv2.setRNGSeed(seed)  # RANSAC; FLANN's randomised trees
     if world == "coil":
@@ -829,7 +838,6 @@ def run_objects_bench(coil, backgrounds, n_objects: int = 20, n_scale: int = 50,
             "world": world,
         }
     }
-    cp = {**BENCH_CASCADE_PARAMS, **(cascade_params or {})} if cascades else None
     if cp is not None:
         results["protocol"]["cascade_params"] = cp
     full, grouper, labels, dets = _run_pipeline("full", learn_scenes, tests, learned, views,

@@ -200,11 +200,13 @@ def test_sim_bench_end_to_end(tmp_path):
     n_hits = lambda d: sum(int(v.split("/")[0]) for v in d["per_object_hits"].values())  # noqa: E731
     assert n_hits(cas["sift+cascade-3"]) >= max(n_hits(cas["cascade-3"]),
                                                  n_hits(full["detectors"]["sift"]))
-    assert all(r["false_positive_pct"] >= 0 and 0 <= r["detection_pct"] <= 100
-               for r in cas.values())
+    assert n_hits(cas["cascade-3"]) >= 1  # a held-out view found by a cascade
     assert "Viola–Jones cascade, 3 neighbours" in (tmp_path / "objects-sim.md").read_text()
     with pytest.raises(ParameterError, match="world"):
         run_objects_bench(coil=None, backgrounds=[], world="mars", out=tmp_path)
+    with pytest.raises(ParameterError, match="cascade_params"):  # before any rendering
+        run_objects_bench(coil=None, backgrounds=[], world="sim", out=tmp_path, cascades=True,
+                          cascade_params={"n_stagez": 3})
 
 
 def test_learn_objects_in_the_simulator(tmp_path):
