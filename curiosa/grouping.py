@@ -56,6 +56,7 @@ __all__ = [
     "FragmentGrouper",
     "Group",
     "Member",
+    "chroma_distance",
     "describe",
     "describe_crop",
     "measures",
@@ -247,6 +248,26 @@ class Group:
         return self._u_sum / len(self.members)
 
 
+def chroma_distance(hist: np.ndarray, others: np.ndarray) -> np.ndarray:
+    """Histogram-intersection distance ``1 - sum(min(H_1, H_2))`` of chromaticity
+    histograms (the chromaticity classifier's measure).
+
+    Parameters
+    ----------
+    hist : (bins, bins) array
+        One normalised chromaticity histogram.
+    others : (bins, bins) or (G, bins, bins) array
+        One or ``G`` histograms to compare it with.
+
+    Returns
+    -------
+    (G,) float64 ndarray in [0, 1]
+    """
+    h = np.asarray(hist, np.float32).reshape(1, -1)
+    o = np.asarray(others, np.float32).reshape(-1, h.shape[1])
+    return np.maximum(1.0 - np.minimum(o, h).sum(axis=1, dtype=np.float64), 0.0)
+
+
 def measures(desc: Descriptor, area, log_aspect, chroma, uniformity) -> np.ndarray:
     """The four classifier measures of a fragment against one or many group summaries.
 
@@ -272,9 +293,9 @@ def measures(desc: Descriptor, area, log_aspect, chroma, uniformity) -> np.ndarr
     a_f = max(desc.area, 1.0)
     c1 = np.maximum(area, a_f) / np.maximum(np.minimum(area, a_f), 1.0)
     c2 = np.abs(np.atleast_1d(log_aspect) - desc.log_aspect)
-    c3 = 1.0 - np.minimum(chroma, desc.chroma.reshape(1, -1)).sum(axis=1, dtype=np.float64)
+    c3 = chroma_distance(desc.chroma, chroma)
     c4 = np.abs(np.atleast_1d(uniformity) - desc.uniformity)
-    out = np.stack([c1, c2, np.maximum(c3, 0.0), c4], axis=1)
+    out = np.stack([c1, c2, c3, c4], axis=1)
     return out[0] if single else out
 
 

@@ -4,13 +4,15 @@ For every frame:
 
 1. **direct detection** — the keypoint detectors of the objects learned so far look for
    them in the whole frame, salient or not (Fig. 9's bottom arrow), and so do their
-   Viola–Jones cascades when the learner trains them (``cascade=True``);
+   Viola–Jones cascades when the learner trains them (``cascade=True``;
+   :func:`best_cascade_windows`: one window per object, one object per place);
 2. **extraction** — the salient objects are cut out (:func:`curiosa.extract_objects`);
 3. **grouping** — the fragments join groups (Algorithm 1, :mod:`curiosa.grouping`);
 4. **learning** — every group that has reached ``min_members`` fragments gets a keypoint
    detector trained from its fragments (and, with ``cascade=True``, a cascade whose
-   negatives are the group's recent frames with the object painted black and other recent
-   frames with everything cut from them painted black), retrained
+   negatives are :func:`cascade_negatives`: the group's recent frames with the object
+   painted black, other recent frames with everything cut from them painted black, and
+   fragments of the other-coloured groups), retrained
    whenever the group has grown by the factor ``retrain_growth`` since the last training.
 
 Steps 2–4 of one frame and the detections of step 1 are one transaction of the
@@ -21,6 +23,7 @@ from __future__ import annotations
 
 import time
 from collections import deque
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 
 import cv2
@@ -28,10 +31,12 @@ import numpy as np
 
 from .detectors.keypoints import Detection, KeypointDetector, ObjectModel, train_object
 from .errors import ParameterError
+from .grouping import chroma_distance, describe_crop
 from .memory import Memory
 
 __all__ = ["CascadeDetection", "LOOP_CASCADE_PARAMS", "ObjectLearner", "StepResult",
-           "load_cascade"]
+           "CASCADE_MAX_COLOUR", "best_cascade_windows", "cascade_negatives", "load_cascade",
+           "other_object_groups", "raw_cascade_windows"]
 
 
 @dataclass
@@ -52,9 +57,10 @@ class StepResult:
 def cascade_trainer():
     """The Viola–Jones trainer (:func:`curiosa.detectors.cascade.train_cascade`).
 
-    Positives: the group's stored fragments; negatives: the most recent source frames of
-    the group with the fragment's box painted black (thesis §3.5.2.2), and the fragments
-    of other groups (other objects). The learning loop trains one only when asked
+    Positives: the group's stored fragments; negatives: :func:`cascade_negatives` (the
+    most recent source frames of the group with the fragment's box painted black, thesis
+    §3.5.2.2; other recent frames with every cut-out painted black; fragments of the
+    other-coloured groups). The learning loop trains one only when asked
     (``cascade=True``).
     """
     from .detectors.cascade import train_cascade
@@ -76,12 +82,46 @@ def other_object_groups(group, groups, min_members: int = 2, max_distance: float
     """The groups (of ``groups``, ``min_members`` fragments or more) taken for other
     objects when training ``group``'s cascade: those whose chromaticity histogram is
     farther from ``group``'s than the grouping's own threshold (histogram-intersection
-    distance ``max_distance``). An object seen in several tutor sessions often forms
-    several groups, which split on texture uniformity or shape rather than colour; so
-    same-coloured groups are left out of the negatives."""
-    gc = group.chroma
-    return [h for h in groups if h.id != group.id and len(h) >= min_members
-            and 1.0 - float(np.minimum(gc, h.chroma).sum()) >= max_distance]
+    distance ``max_distance``, :func:`curiosa.grouping.chroma_distance`). An object seen
+    in several tutor sessions often forms several groups, which split on texture
+    uniformity or shape rather than colour; so same-coloured groups are left out of the
+    negatives."""
+    cand = [h for h in groups if h.id != group.id and len(h) >= min_members]
+    if not cand:
+        return []
+    dist = chroma_distance(group.chroma, np.stack([h.chroma for h in cand]))
+    return [h for h, d in zip(cand, dist, strict=True) if d >= max_distance]
+
+
+def cascade_negatives(own_frames: Iterable[np.ndarray], other_frames: Iterable[np.ndarray],
+                      group, groups, fragments_of: Callable[[object], list[np.ndarray]],
+                      max_distance: float = 0.35) -> list[np.ndarray]:
+    """The negative images of ``group``'s cascade, as the loop and ``bench objects``
+    assemble them.
+
+    Parameters
+    ----------
+    own_frames : iterable of (H, W, 3) uint8 arrays
+        The group's source frames with its fragment painted black (the thesis's choice).
+    other_frames : iterable of (H, W, 3) uint8 arrays
+        Other frames with every fragment cut from them painted black: an unlabelled frame
+        may show the object, and only what was cut out can be removed.
+    group, groups : Group, sequence of Group
+        The group and all groups; :func:`other_object_groups` picks the other objects.
+    fragments_of : callable
+        ``fragments_of(other_group)`` gives up to :data:`CASCADE_GROUP_FRAGMENTS` of its
+        fragment crops.
+    max_distance : float, default 0.35
+        The grouping's chromaticity threshold (``FragmentGrouper.t_chroma``).
+
+    Returns
+    -------
+    list of uint8 arrays
+    """
+    negs = list(own_frames) + list(other_frames)
+    for h in other_object_groups(group, groups, max_distance=max_distance):
+        negs += list(fragments_of(h))[:CASCADE_GROUP_FRAGMENTS]
+    return negs
 
 
 #: Cascade training parameters of the on-line loop. Smaller than those of
@@ -112,12 +152,140 @@ class CascadeDetection:
 
     label: int
     bbox: tuple[int, int, int, int]
+    neighbours: int = 0
 
     @property
     def center(self) -> tuple[float, float]:
         """Centre of the bounding box."""
         x, y, w, h = self.bbox
         return (x + w / 2.0, y + h / 2.0)
+
+
+#: Scale step of the cascades' sliding window (OpenCV's default, as in ``cascade.md``).
+CASCADE_SCALE_STEP = 1.1
+
+
+def raw_cascade_windows(cascades: dict[int, cv2.CascadeClassifier],
+                        image: np.ndarray) -> dict[int, np.ndarray]:
+    """Every window each cascade accepts in a frame, before grouping.
+
+    Parameters
+    ----------
+    cascades : dict of int to cv2.CascadeClassifier
+        The cascades, by group id.
+    image : (H, W, 3) RGB or (H, W) grey uint8 array
+
+    Returns
+    -------
+    dict of int to (n, 4) int ndarray
+        ``(x, y, w, h)`` windows per group id.
+    """
+    g = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY) if image.ndim == 3 else image
+    return {gid: np.asarray(cc.detectMultiScale(g, CASCADE_SCALE_STEP, 0)).reshape(-1, 4)
+            for gid, cc in cascades.items()}
+
+
+#: The loop's largest chromaticity distance between a cascade's window and its group
+#: (``ObjectLearner(cascade_max_colour=...)``). Picked on a five-object simulator run; on
+#: the 20-object one (seed 0, 3 neighbours) it cut the false positives from 6.95 % to
+#: 0.43 % for 39.4 -> 38.3 % detection (README).
+CASCADE_MAX_COLOUR = 0.6
+
+#: Share of a cascade window cut from each side before its colours are compared with the
+#: group's: the free margin the cascade was trained with (``margin`` 0.08 of the object on
+#: each side) and a little more, so that the window's centre stands for the object.
+CASCADE_COLOUR_INSET = 0.1
+
+
+def best_cascade_windows(raw: dict[int, np.ndarray], min_neighbours: int = 3,
+                         sizes: dict[int, tuple[float, float]] | None = None,
+                         image: np.ndarray | None = None,
+                         chroma: dict[int, np.ndarray] | None = None,
+                         max_colour_distance: float | None = None
+                         ) -> list[CascadeDetection]:
+    """The detections of a frame's cascades: the rule of the learning loop and of
+    ``bench objects --group-cascades``.
+
+    Each cascade's raw windows are grouped as ``detectMultiScale`` groups them
+    (``cv2.groupRectangles``, eps 0.2; a group needs more than ``min_neighbours``
+    windows) and the group with most windows is its detection, since an object is in a
+    frame at most once. Then one place shows one object: strongest first, a detection
+    whose centre lies in a kept detection of another cascade is dropped, or, given
+    ``image`` and ``chroma``, it takes that place when its colours are closer to its own
+    group's than the kept detections' to theirs (chromaticity histogram-intersection
+    distance, :func:`curiosa.grouping.chroma_distance`, over the window without its
+    margin). Weak cascades of same-shaped objects fire on each other's objects, and the
+    one with more windows is not always the right one; the colour says which is. With
+    ``max_colour_distance`` a detection whose colours are farther than that from its
+    group's is dropped first (a cascade learns shape and shading, not colour).
+
+    Parameters
+    ----------
+    raw : dict of int to (n, 4) array
+        :func:`raw_cascade_windows`.
+    min_neighbours : int, default 3
+        OpenCV's ``minNeighbors``: higher is stricter.
+    sizes : dict of int to (float, float), optional
+        Keep only windows whose side is within ``(smallest, largest)`` for that group.
+    image : (H, W, 3) uint8 RGB array, optional
+        The frame, to settle two cascades claiming one place by colour.
+    chroma : dict of int to (bins, bins) array, optional
+        Each group's chromaticity histogram (``Group.chroma``), with ``image``.
+    max_colour_distance : float, optional
+        In (0, 1]; needs ``image`` and ``chroma``.
+
+    Returns
+    -------
+    list of CascadeDetection
+        With ``neighbours`` set to the window count of the group.
+    """
+    scored = []
+    for gid, r in raw.items():
+        r = np.asarray(r).reshape(-1, 4)
+        if sizes is not None:
+            lo, hi = sizes[gid]
+            r = r[(r[:, 2] >= lo) & (r[:, 2] <= hi)]
+        if not len(r):
+            continue
+        boxes, weights = cv2.groupRectangles([tuple(int(v) for v in b) for b in r],
+                                             int(min_neighbours), 0.2)
+        boxes = np.asarray(boxes).reshape(-1, 4)
+        if len(boxes):
+            w = np.asarray(weights).ravel()
+            best = int(np.argmax(w))
+            scored.append(CascadeDetection(gid, tuple(int(v) for v in boxes[best]),
+                                           int(w[best])))
+    by_colour = image is not None and chroma is not None and image.ndim == 3
+    dist: dict[int, float] = {}
+
+    def colour_distance(d: CascadeDetection) -> float:
+        if d.label not in chroma:
+            return 1.0
+        if d.label not in dist:
+            x, y, w, h = d.bbox
+            dx, dy = int(w * CASCADE_COLOUR_INSET), int(h * CASCADE_COLOUR_INSET)
+            crop = image[max(y + dy, 0) : y + h - dy, max(x + dx, 0) : x + w - dx]
+            dist[d.label] = (float(chroma_distance(chroma[d.label],
+                                                   describe_crop(
+                                                       np.ascontiguousarray(crop)).chroma)[0])
+                             if crop.size else 1.0)
+        return dist[d.label]
+
+    if max_colour_distance is not None:
+        if not by_colour:
+            raise ParameterError("max_colour_distance needs the frame (image) and the "
+                                 "groups' histograms (chroma)")
+        scored = [d for d in scored if colour_distance(d) <= max_colour_distance]
+    keep: list[CascadeDetection] = []
+    for d in sorted(scored, key=lambda d: -d.neighbours):
+        cx, cy = d.center
+        clash = [k for k in keep if k.bbox[0] <= cx <= k.bbox[0] + k.bbox[2]
+                 and k.bbox[1] <= cy <= k.bbox[1] + k.bbox[3]]
+        if not clash:
+            keep.append(d)
+        elif by_colour and all(colour_distance(d) < colour_distance(k) for k in clash):
+            keep = [k for k in keep if k not in clash] + [d]
+    return keep
 
 
 def load_cascade(xml: str | bytes) -> cv2.CascadeClassifier:
@@ -170,6 +338,16 @@ class ObjectLearner:
         group (see ``cascade_params``).
     cascade_params : dict, optional
         Overrides of :data:`LOOP_CASCADE_PARAMS` (any :class:`CascadeTrainer` parameter).
+    cascade_neighbours : int, default 3
+        A cascade's window counts when more than this many raw windows group around it
+        (OpenCV's ``minNeighbors``; :func:`best_cascade_windows`). Higher is stricter:
+        on the simulator 3 / 12 / 24 give 32 / 22 / 15 % detection at 7.3 / 2.6 / 1.0 %
+        false positives (README).
+    cascade_max_colour : float or None, default 0.6
+        Drop a cascade's window whose chromaticity histogram is farther than this from its
+        group's (histogram-intersection distance in (0, 1], :data:`CASCADE_MAX_COLOUR`): a
+        cascade sees grey levels only, so it fires on other objects of the object's
+        shape; None (or 1) keeps every window, as the thesis does.
     threads : int, default 2
         Threads of the keypoint matching.
 
@@ -187,6 +365,8 @@ class ObjectLearner:
                  retrain_growth: float = 1.5, max_templates: int = 18, p: float | None = 0.4,
                  config: str = "robot-mbd", budget_ms: float | None = 33.0,
                  cascade: bool = False, cascade_params: dict | None = None,
+                 cascade_neighbours: int = 3,
+                 cascade_max_colour: float | None = CASCADE_MAX_COLOUR,
                  threads: int = 2) -> None:
         if min_members < 1:
             raise ParameterError(f"min_members must be >= 1, got {min_members!r}")
@@ -201,6 +381,19 @@ class ObjectLearner:
         self.p = p
         self.config = config
         self.cascade = bool(cascade)
+        if (isinstance(cascade_neighbours, bool)
+                or not isinstance(cascade_neighbours, int | np.integer)
+                or cascade_neighbours < 0):
+            raise ParameterError(
+                f"cascade_neighbours must be an integer >= 0, got {cascade_neighbours!r}")
+        self.cascade_neighbours = int(cascade_neighbours)
+        if cascade_max_colour is not None and (
+                isinstance(cascade_max_colour, bool)
+                or not isinstance(cascade_max_colour, int | float | np.floating)
+                or not 0.0 < cascade_max_colour <= 1.0):
+            raise ParameterError(
+                f"cascade_max_colour must be in (0, 1] or None, got {cascade_max_colour!r}")
+        self.cascade_max_colour = cascade_max_colour
         self.cascade_params = {**LOOP_CASCADE_PARAMS, **(cascade_params or {})}
         if self.cascade:
             from .detectors.cascade import CascadeTrainer
@@ -253,17 +446,16 @@ class ObjectLearner:
         return model
 
     def _cascade_negatives(self, group_id: int) -> list[np.ndarray]:
-        # the thesis's negatives: the group's recent source frames with the object painted
-        # black; other recent frames with all their cut-outs painted black (both kept in
-        # RAM only, so none after a restart); and the fragments of the groups of other
-        # colours, the other objects (same-coloured groups are often the same object seen
-        # in another session). Measured in `bench objects --group-cascades` (README).
-        negs = list(self._negatives.get(group_id, ())) + list(self._background)
-        g = self.memory.grouper.group(group_id)
-        for h in other_object_groups(g, self.memory.grouper.groups_):
-            negs += [c for c, _ in self.memory.fragment_images(h.id,
-                                                               limit=CASCADE_GROUP_FRAGMENTS)]
-        return negs
+        # the recent frames are kept in RAM only, so there are none after a restart;
+        # the other objects' fragments come from the memory. Measured in
+        # `bench objects --group-cascades` (README).
+        grouper = self.memory.grouper
+        return cascade_negatives(
+            self._negatives.get(group_id, ()), self._background, grouper.group(group_id),
+            grouper.groups_,
+            lambda h: [c for c, _ in self.memory.fragment_images(
+                h.id, limit=CASCADE_GROUP_FRAGMENTS)],
+            max_distance=grouper.t_chroma)
 
     def _train_cascade(self, group_id: int, pairs) -> bool:
         negatives = self._cascade_negatives(group_id)
@@ -282,20 +474,19 @@ class ObjectLearner:
         return True
 
     def detect_cascades(self, image: np.ndarray) -> list[CascadeDetection]:
-        """Run every learned cascade over a frame: ``cv2.CascadeClassifier`` (scale step
-        1.1, 3 neighbours), keeping each object's best window (the highest final-stage
-        score), since an object is in a frame at most once."""
+        """Run every learned cascade over a frame (``cv2.CascadeClassifier``, scale step
+        1.1) and keep, by :func:`best_cascade_windows`, each object's strongest window
+        with more than ``cascade_neighbours`` neighbours; where two objects claim one
+        place, the one whose group's colours the window matches better keeps it."""
         if not self.cascades:
             return []
-        g = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY) if image.ndim == 3 else image
-        out = []
-        for gid, cc in self.cascades.items():
-            boxes, _, weights = cc.detectMultiScale3(g, 1.1, 3, outputRejectLevels=True)
-            boxes = np.asarray(boxes).reshape(-1, 4)
-            if len(boxes):
-                best = int(np.argmax(np.asarray(weights).ravel()))
-                out.append(CascadeDetection(gid, tuple(int(v) for v in boxes[best])))
-        return out
+        grouper = self.memory.grouper
+        chroma = {g.id: g.chroma for g in grouper.groups_ if g.id in self.cascades}
+        colour = image.ndim == 3
+        return best_cascade_windows(raw_cascade_windows(self.cascades, image),
+                                    self.cascade_neighbours, image=image, chroma=chroma,
+                                    max_colour_distance=self.cascade_max_colour if colour
+                                    else None)
 
     def step(self, image: np.ndarray, image_id: str, source: str | None = None) -> StepResult:
         """Process one frame (detect, extract, group, learn) as one memory step."""
@@ -329,7 +520,8 @@ class ObjectLearner:
             for c in cdets:
                 self.memory.add_observation(
                     "detection",
-                    {"group_id": c.label, "bbox": list(c.bbox), "detector": "cascade"},
+                    {"group_id": c.label, "bbox": list(c.bbox), "neighbours": c.neighbours,
+                     "detector": "cascade"},
                     image_id,
                 )
             self._new_cascades = {}

@@ -37,12 +37,16 @@ Measures
   Viola–Jones cascade per learned object, trained from its largest detector group
   (positives: the group's fragments; negatives: their source frames with the fragment
   painted black, other learning frames with everything cut from them painted black, and
-  fragments of the groups of other colours). Per test frame each cascade reports its
-  best window (most neighbours; one object per place: a window centred in a stronger
-  one of another cascade is dropped), at 3, 12 and 24 neighbours, over all window sizes
-  or only within ``CASCADE_SIZE_RANGE`` of the size it was learned at ("sized"); hits and
-  false positives as for the keypoints. Also "SIFT or cascade": the union of both
-  detectors' reports.
+  fragments of the groups of other colours). Per test frame the learning loop's rule
+  (:func:`curiosa.learning.best_cascade_windows`): each cascade reports its best window
+  (most neighbours), and one place shows one object (of two windows, one centred in the
+  other, the one whose colours are closer to its group's stays), at 3, 12 and 24
+  neighbours. Variants (:data:`CASCADE_VARIANTS`): only windows within
+  ``CASCADE_SIZE_RANGE`` of the size the object was learned at ("sized"); a shared place
+  to the most windows ("by-neighbours", session 7's rule); windows whose colours are
+  farther than ``CASCADE_COLOUR_MAX`` from the group's dropped ("colour"). Hits and false
+  positives as for the keypoints. Also "SIFT or cascade": the union of both detectors'
+  reports.
 * Two pipelines: **full** (curiosa's extraction -> grouping -> detectors, unsupervised) and
   **oracle extraction** (the target's true cut-out is the only fragment: grouping and
   detectors measured free of the extraction's current quality).
@@ -81,7 +85,12 @@ from .detectors.keypoints import KeypointDetector, draw_detections, train_object
 from .errors import DatasetError, ParameterError
 from .extraction import Fragment, extract_objects
 from .grouping import FragmentGrouper
-from .learning import CASCADE_GROUP_FRAGMENTS, CASCADE_OTHER_FRAMES, other_object_groups
+from .learning import (
+    CASCADE_GROUP_FRAGMENTS,
+    CASCADE_MAX_COLOUR,
+    CASCADE_OTHER_FRAMES,
+    cascade_negatives,
+)
 from .robot import Context, SimulatedWorld, object_catalogue  # pybullet loads on first use
 from .scenes import (
     Placed,
@@ -272,7 +281,8 @@ def _group_cascades(grouper, big: dict[int, int], learn_scenes, params: dict,
     frames (evenly spaced) with *every* fragment cut from them painted black, since an
     unlabelled frame may show the object and only what was cut out can be removed; and
     the fragments of the other groups whose chromaticity differs from this one's
-    (:func:`curiosa.learning.other_object_groups`): the other objects.
+    (:func:`curiosa.learning.other_object_groups`): the other objects
+    (:func:`curiosa.learning.cascade_negatives`, as in the learning loop).
     Returns ``{gid: cv2.CascadeClassifier}`` and a training report."""
     from .detectors.cascade import train_cascade
     from .learning import LOOP_CASCADE_PARAMS, load_cascade
@@ -300,13 +310,14 @@ def _group_cascades(grouper, big: dict[int, int], learn_scenes, params: dict,
         it = tqdm(it, desc="training cascades", unit="group", leave=False)
     for gid in it:
         g = grouper.group(gid)
-        negatives = [blacked(m.image_id, [m.bbox]) for m in g.members]
         rest = [i for i in scenes if i not in g.image_ids]
-        if other_frames and rest:
-            pick = np.linspace(0, len(rest) - 1, min(other_frames, len(rest))).astype(int)
-            negatives += [blacked(rest[i], cut.get(rest[i], [])) for i in pick]
-        for h in other_object_groups(g, grouper.groups_):
-            negatives += [m.crop for m in h.members[:CASCADE_GROUP_FRAGMENTS]]
+        pick = (np.linspace(0, len(rest) - 1, min(other_frames, len(rest))).astype(int)
+                if other_frames and rest else [])
+        negatives = cascade_negatives(
+            [blacked(m.image_id, [m.bbox]) for m in g.members],
+            [blacked(rest[i], cut.get(rest[i], [])) for i in pick], g, grouper.groups_,
+            lambda h: [m.crop for m in h.members[:CASCADE_GROUP_FRAGMENTS]],
+            max_distance=grouper.t_chroma)
         tr = train_cascade([m.crop for m in g.members], [m.mask for m in g.members],
                            negatives, random_state=gid, **kw)
         cascades[gid] = load_cascade(tr.to_xml_string())
@@ -316,57 +327,42 @@ def _group_cascades(grouper, big: dict[int, int], learn_scenes, params: dict,
     return cascades, report
 
 
-def _cascade_detections(cascades: dict, tests, neighbours=CASCADE_NEIGHBOURS,
-                        sizes: dict | None = None):
-    """Each cascade's best window per test (the group of raw windows with most
-    neighbours, as ``detectMultiScale`` groups them; an object is in a frame at most
-    once; a window centred in a stronger one of another cascade is dropped), for every
-    neighbour threshold, and with ``sizes`` ({gid: (smallest, largest)
-    window side}) also keeping only windows of those sizes (key ``(k, True)``; all sizes:
-    ``(k, False)``). Returns the detections per key and test, and the ms per frame of all
-    cascades."""
-    from .learning import CascadeDetection
+#: The variants of the cascades' detection rule the bench reports: a shared place to the
+#: better colour (key ""); only windows of the learned size ("sized"); a shared place to
+#: the most windows (session 7's rule); and, the learning loop's default, windows whose
+#: colours are far from the group's dropped first ("colour": histogram distance >
+#: CASCADE_COLOUR_MAX).
+CASCADE_VARIANTS = ("", "sized", "by-neighbours", "colour")
+CASCADE_COLOUR_MAX = CASCADE_MAX_COLOUR  # the loop's default
 
-    keys = [(k, False) for k in neighbours] + ([(k, True) for k in neighbours] if sizes else [])
+
+def _cascade_detections(cascades: dict, tests, neighbours=CASCADE_NEIGHBOURS,
+                        sizes: dict | None = None, chroma: dict | None = None,
+                        variants=CASCADE_VARIANTS):
+    """The cascade detections per test frame (:func:`curiosa.learning.best_cascade_windows`)
+    for every neighbour threshold and variant (:data:`CASCADE_VARIANTS`): keys ``(k,
+    variant)``. ``sizes``: {gid: (smallest, largest) window side}; ``chroma``: {gid:
+    chromaticity histogram}. Variants whose inputs are missing are skipped. Returns the
+    detections per key and test, and the ms per frame of all cascades with the loop's
+    rule."""
+    from .learning import best_cascade_windows, raw_cascade_windows
+
+    keys = [(k, v) for v in variants for k in neighbours
+            if (v != "sized" or sizes) and (v in ("by-neighbours", "sized") or chroma)]
     out: dict = {key: [] for key in keys}
     ms = []
     for s, _target in tests:
-        g = cv2.cvtColor(s.image, cv2.COLOR_RGB2GRAY)
-        per: dict = {key: [] for key in keys}
-        t0 = time.perf_counter()
-        for gid, cc in cascades.items():
-            raw = np.asarray(cc.detectMultiScale(g, 1.1, 0)).reshape(-1, 4)
-            for k, sized in keys:
-                r = raw
-                if sized:
-                    lo, hi = sizes[gid]
-                    r = raw[(raw[:, 2] >= lo) & (raw[:, 2] <= hi)]
-                if not len(r):
-                    continue
-                boxes, weights = cv2.groupRectangles([tuple(int(v) for v in b) for b in r],
-                                                     int(k), 0.2)
-                boxes = np.asarray(boxes).reshape(-1, 4)
-                if len(boxes):
-                    w = np.asarray(weights).ravel()
-                    best = int(np.argmax(w))
-                    box = tuple(int(v) for v in boxes[best])
-                    per[(k, sized)].append((int(w[best]), CascadeDetection(gid, box)))
-        ms.append((time.perf_counter() - t0) * 1000.0)
-        for key in keys:
-            out[key].append(_one_object_per_place(per[key]))
+        t0 = time.perf_counter()  # what the loop spends: all cascades, its rule at keys[0]
+        raw = raw_cascade_windows(cascades, s.image)
+        for i, (k, v) in enumerate(keys):
+            colour = dict(image=s.image, chroma=chroma) if v != "by-neighbours" and chroma \
+                else {}
+            out[(k, v)].append(best_cascade_windows(
+                raw, k, sizes if v == "sized" else None, **colour,
+                max_colour_distance=CASCADE_COLOUR_MAX if v == "colour" else None))
+            if i == 0:
+                ms.append((time.perf_counter() - t0) * 1000.0)
     return out, ms
-
-
-def _one_object_per_place(scored: list) -> list:
-    """Cascade windows, strongest (most neighbours) first, without those whose centre lies
-    in a stronger window of another cascade: one place shows one object."""
-    keep: list = []
-    for _w, d in sorted(scored, key=lambda t: -t[0]):
-        cx, cy = d.center
-        if not any(k.bbox[0] <= cx <= k.bbox[0] + k.bbox[2]
-                   and k.bbox[1] <= cy <= k.bbox[1] + k.bbox[3] for k in keep):
-            keep.append(d)
-    return keep
 
 
 def _learned_sizes(grouper, gids, margin: float, factor: float = CASCADE_SIZE_RANGE) -> dict:
@@ -384,7 +380,8 @@ def _learned_sizes(grouper, gids, margin: float, factor: float = CASCADE_SIZE_RA
 def _cascade_measures(grouper, big, learn_scenes, tests, learned, params, keypoint_runs,
                       progress) -> dict:
     """The cascades' detection measures (``cascade-<k>`` for each neighbour threshold) and
-    those of keypoints or cascade together (``<method>+cascade-<k>``). One cascade per
+    those of keypoints or cascade together (``<method>+cascade-<k>``), and the detections
+    per test at the first (loosest) threshold, for the gallery. One cascade per
     learned object, from its largest detector group (training is slow: about 1.5 minutes
     per cascade on this machine)."""
     t0 = time.perf_counter()
@@ -400,19 +397,20 @@ def _cascade_measures(grouper, big, learn_scenes, tests, learned, params, keypoi
 
     margin = {**LOOP_CASCADE_PARAMS, **params}.get("margin", 0.08)
     per_k, ms = _cascade_detections(cascades, tests,
-                                    sizes=_learned_sizes(grouper, cascades, margin))
+                                    sizes=_learned_sizes(grouper, cascades, margin),
+                                    chroma={g: grouper.group(g).chroma for g in cascades})
     res: dict = {}
-    for (k, sized), dets in per_k.items():
+    for (k, variant), dets in per_k.items():
         r = _evaluate(None, gid_obj, tests, learned, detections=dets, times=ms)
         r["training_s_total"] = round(train_s, 1)
         r["training"] = {str(g): v for g, v in report.items()}
-        k = f"{k}-sized" if sized else k
+        k = f"{k}-{variant}" if variant else k
         res[f"cascade-{k}"] = r
         for method, (kp_gid_obj, kp_dets) in keypoint_runs.items():
             both = [a + b for a, b in zip(kp_dets, dets, strict=True)]
             res[f"{method}+cascade-{k}"] = _evaluate(None, {**kp_gid_obj, **gid_obj}, tests,
                                                      learned, detections=both)
-    return res
+    return res, per_k[(CASCADE_NEIGHBOURS[0], "")]
 
 
 def _run_pipeline(kind, learn_scenes, tests, learned, views, config, p, min_members,
@@ -457,11 +455,12 @@ def _run_pipeline(kind, learn_scenes, tests, learned, views, config, p, min_memb
         res["detectors"][method] = _evaluate(det, gid_obj, tests, learned, record=rec)
         dets[method] = (det, gid_obj)
         kp_runs[method] = (gid_obj, rec)
+    shown = None
     if cascade_params is not None:
-        res["cascades"] = _cascade_measures(grouper, big, learn_scenes, tests, learned,
-                                            cascade_params, {methods[0]: kp_runs[methods[0]]},
-                                            progress)
-    return res, grouper, labels, dets
+        res["cascades"], shown = _cascade_measures(
+            grouper, big, learn_scenes, tests, learned, cascade_params,
+            {methods[0]: kp_runs[methods[0]]}, progress)
+    return res, grouper, labels, dets, shown
 
 
 def _one_core():
@@ -559,7 +558,10 @@ def _scale_test(views, n_scale, pool_objs, bg_test, rng, methods, progress) -> d
 
 
 def _gallery(path: Path, grouper, labels, det_pair, tests, n_groups=8, per_group=10,
-             title: str = ""):
+             title: str = "", shown: list | None = None):
+    """The largest groups' fragments above detections on six test frames: those of the
+    keypoint detector ``det_pair[0]``, or with ``shown`` (cascade detections per test)
+    those boxes."""
     rows = []
     big = sorted(grouper.groups_, key=len, reverse=True)[:n_groups]
     cell = 64
@@ -574,11 +576,20 @@ def _gallery(path: Path, grouper, labels, det_pair, tests, n_groups=8, per_group
             row[: c.shape[0], k * cell : k * cell + c.shape[1]] = c
         rows.append(row)
     panel = np.vstack(rows) if rows else np.zeros((cell, cell * per_group, 3), np.uint8)
-    det, _ = det_pair
     shots = []
-    for s, _ in tests[:: max(1, len(tests) // 6)][:6]:
-        shots.append(cv2.resize(draw_detections(s.image, det.detect(s.image, budget_ms=None)),
-                                (320, 240)))
+    step = max(1, len(tests) // 6)
+    for i in range(0, len(tests), step)[:6]:
+        s = tests[i][0]
+        if shown is None:
+            img = draw_detections(s.image, det_pair[0].detect(s.image, budget_ms=None))
+        else:
+            img = np.ascontiguousarray(s.image.copy())
+            for d in shown[i]:
+                x, y, w, h = d.bbox
+                cv2.rectangle(img, (x, y), (x + w, y + h), (255, 160, 0), 2, cv2.LINE_AA)
+                cv2.putText(img, f"#{d.label} ({d.neighbours})", (x + 2, max(y - 3, 10)),
+                            cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 160, 0), 1, cv2.LINE_AA)
+        shots.append(cv2.resize(img, (320, 240)))
     while len(shots) < 6:
         shots.append(np.zeros((240, 320, 3), np.uint8))
     det_panel = np.vstack([np.hstack(shots[:3]), np.hstack(shots[3:])])
@@ -840,10 +851,11 @@ def run_objects_bench(coil, backgrounds, n_objects: int = 20, n_scale: int = 50,
     }
     if cp is not None:
         results["protocol"]["cascade_params"] = cp
-    full, grouper, labels, dets = _run_pipeline("full", learn_scenes, tests, learned, views,
-                                                config, p, min_members, methods, progress, cp)
+    full, grouper, labels, dets, cascade_shown = _run_pipeline(
+        "full", learn_scenes, tests, learned, views, config, p, min_members, methods,
+        progress, cp)
     results["full"] = full
-    oracle, ogrouper, olabels, odets = _run_pipeline("oracle", learn_scenes, tests, learned,
+    oracle, ogrouper, olabels, odets, _ = _run_pipeline("oracle", learn_scenes, tests, learned,
                                                      views, config, p, min_members, methods,
                                                      progress)
     results["oracle_extraction"] = oracle
@@ -862,9 +874,16 @@ def run_objects_bench(coil, backgrounds, n_objects: int = 20, n_scale: int = 50,
     g_src = (grouper, labels, dets) if use_full else (ogrouper, olabels, odets)
     results["gallery"] = "full pipeline" if use_full else "oracle extraction"
     stem = "objects" if world == "coil" else "objects-sim"
-    _gallery(out / f"{stem}_gallery.png", g_src[0], g_src[1], g_src[2][methods[0]], tests,
-             title=f"{results['gallery']}: largest groups (top), {methods[0]} detections on "
-             "held-out views (bottom)")
+    if cascade_shown is not None and use_full:  # the keypoint gallery is that of the run
+        # without cascades; this one shows what the cascades find
+        _gallery(out / f"{stem}_gallery.png", grouper, labels, None, tests,
+                 title=f"full pipeline: largest groups (top), cascade detections "
+                 f"({CASCADE_NEIGHBOURS[0]} neighbours) on held-out views (bottom)",
+                 shown=cascade_shown)
+    else:
+        _gallery(out / f"{stem}_gallery.png", g_src[0], g_src[1], g_src[2][methods[0]],
+                 tests, title=f"{results['gallery']}: largest groups (top), {methods[0]} "
+                 "detections on held-out views (bottom)")
     (out / f"{stem}.json").write_text(json.dumps(results, indent=2))
     (out / f"{stem}.md").write_text(_markdown(results, methods))
     f, o = results["full"], results["oracle_extraction"]
@@ -982,10 +1001,13 @@ def _cascade_rows(f: dict, o: dict) -> list[str]:
     rows = []
     for name, fd in f["cascades"].items():
         od = o.get("cascades", {}).get(name, {})
-        k = name.split("cascade-", 1)[1]
-        sized = k.endswith("-sized")
-        k = k.removesuffix("-sized")
-        at = f"{k} neighbours" + (f", learned size within {CASCADE_SIZE_RANGE}×" if sized else "")
+        k, _, variant = name.split("cascade-", 1)[1].partition("-")
+        at = f"{k} neighbours" + {
+            "": "",
+            "sized": f", learned size within {CASCADE_SIZE_RANGE}×",
+            "by-neighbours": ", a shared place to the most windows (not the colour)",
+            "colour": f", colour distance ≤ {CASCADE_COLOUR_MAX}",
+        }[variant]
         what = (f"Viola–Jones cascade, {at}" if name.startswith("cascade")
                 else f"{name.split('+')[0]} or cascade ({at})")
         thesis = "81.3" if name.startswith("cascade") else "–"
@@ -995,7 +1017,7 @@ def _cascade_rows(f: dict, o: dict) -> list[str]:
                     f"{od.get('detection_pct', '–')} [{od.get(key, '–')}] |")
         rows.append(f"| {what}: false positives (% of image x object pairs) | 0.5 | "
                     f"{fd['false_positive_pct']} | {od.get('false_positive_pct', '–')} |")
-        if name.startswith("cascade") and k == str(CASCADE_NEIGHBOURS[0]) and not sized:
+        if name.startswith("cascade") and k == str(CASCADE_NEIGHBOURS[0]) and not variant:
             rows.append(f"| cascades: training s (all groups) / ms per frame (all cascades) | "
                         f"– | {fd['training_s_total']} / {fd['ms_per_frame_mean']} | "
                         f"{od.get('training_s_total', '–')} / {od.get('ms_per_frame_mean', '–')} |")

@@ -699,3 +699,82 @@ def test_orientation_peaks_kernel_equals_the_numpy_reference():
     assert len(pk) > 300 and (got[0] == 1).sum() == 2 and not (got[0] == 0).any()
     for a, b in zip(got, (pk, pb, theta), strict=True):
         np.testing.assert_array_equal(a, b)
+
+
+def test_spread_order_kernel_equals_the_lexsort_reference():
+    from curiosa.detectors.keypoints import _spread_order
+
+    rng = np.random.default_rng(8)
+    for n in (0, 1, 5, 700):
+        cell = rng.integers(0, 16, n)
+        cell[: n // 3] = 5  # one crowded cell
+        key = -np.round(rng.random(n), 2).astype(np.float32)  # many equal keys
+        # the numpy version the kernel replaced
+        order = np.lexsort((key, cell))
+        cs = cell[order]
+        first = np.r_[0, np.flatnonzero(np.diff(cs)) + 1] if n else np.zeros(0, np.int64)
+        rank = np.arange(n) - np.repeat(first, np.diff(np.r_[first, n]))
+        ref = order[np.lexsort((key[order], rank))]
+        np.testing.assert_array_equal(_spread_order(cell, key, 16), ref)
+
+
+def test_lite_descriptor_kernel_equals_the_four_cell_reference():
+    """Skipping the zero-weight cells changes no bit of the descriptors."""
+    import numba
+
+    from curiosa.detectors.keypoints import (
+        _LITE_AXIS_CELL,
+        _LITE_AXIS_N,
+        _LITE_AXIS_W,
+        _LITE_GAUSS,
+        _LITE_SAMPLES,
+        _lite_descriptors,
+    )
+
+    @numba.njit(fastmath=True)
+    def four_cells(smp, cell, cell_w, gauss):  # the kernel before: every sample, 4 cells
+        n, ng, _ = smp.shape
+        out = np.zeros((n, 64), np.float32)
+        acc = np.zeros((4, 16), np.float32)
+        for k in range(n):
+            acc[:] = 0.0
+            for r in range(ng - 2):
+                r0, r1 = cell[r, 0] * 4, cell[r, 1] * 4
+                w0, w1 = cell_w[r, 0], cell_w[r, 1]
+                for c in range(ng - 2):
+                    g = gauss[r, c]
+                    du = (smp[k, r + 1, c + 2] - smp[k, r + 1, c]) * g
+                    dv = (smp[k, r + 2, c + 1] - smp[k, r, c + 1]) * g
+                    c0, c1 = cell[c, 0], cell[c, 1]
+                    for q, wt in ((r0 + c0, w0 * cell_w[c, 0]), (r0 + c1, w0 * cell_w[c, 1]),
+                                  (r1 + c0, w1 * cell_w[c, 0]), (r1 + c1, w1 * cell_w[c, 1])):
+                        acc[0, q] += wt * du
+                        acc[1, q] += wt * dv
+                        acc[2, q] += wt * abs(du)
+                        acc[3, q] += wt * abs(dv)
+            for j in range(4):
+                for q in range(16):
+                    out[k, j * 16 + q] = acc[j, q]
+        return out
+
+    g = background(1)[0][..., 1].astype(np.float32) * np.float32(1 / 255)
+    rng = np.random.default_rng(9)
+    n = _LITE_SAMPLES + 2
+    ys, xs = rng.integers(0, g.shape[0] - n, 200), rng.integers(0, g.shape[1] - n, 200)
+    smp = np.stack([g[y : y + n, x : x + n] for y, x in zip(ys, xs, strict=True)])
+    got = _lite_descriptors(smp, _LITE_AXIS_CELL, _LITE_AXIS_W, _LITE_AXIS_N, _LITE_GAUSS)
+    ref = four_cells(smp, _LITE_AXIS_CELL, _LITE_AXIS_W, _LITE_GAUSS)
+    assert np.abs(ref).sum() > 0
+    np.testing.assert_array_equal(got, ref)
+
+
+def test_ivf_index_exact_with_code_dims_not_a_multiple_of_four():
+    from curiosa.detectors.keypoints import _IVFIndex
+
+    rng = np.random.default_rng(10)
+    X = rng.normal(0, 50, (800, 24)).astype(np.float32)
+    Q = (X[:30] + rng.normal(0, 2, (30, 24))).astype(np.float32)
+    ref_i, _ = _brute_knn(X, Q, 5)
+    for dims in (7, 13):  # the scan's four-dimension passes and the remainder
+        idx, _ = _IVFIndex(X, probes=10_000, code_dims=dims, extra=800).knnSearch(Q, 5)
+        np.testing.assert_array_equal(idx, ref_i)

@@ -12,7 +12,12 @@ import pytest
 from objects_support import STREAM, scene, view
 
 from curiosa.errors import ParameterError
-from curiosa.learning import ObjectLearner, load_cascade, write_gallery
+from curiosa.learning import (
+    ObjectLearner,
+    best_cascade_windows,
+    load_cascade,
+    write_gallery,
+)
 from curiosa.memory import Memory
 from curiosa.scenes import compose
 
@@ -129,6 +134,10 @@ def test_cli_errors(tmp_path):
     p = run("learn-objects", "--images", str(tmp_path), "--memory", str(notes))
     assert p.returncode == 2 and "not a curiosa memory" in p.stderr
     assert notes.read_text() == "do not overwrite me"
+    p = run("learn-objects", "--images", str(tmp_path), "--memory", str(tmp_path / "c.mem"),
+            "--cascade", "--cascade-max-colour", "1.5")
+    assert p.returncode == 2 and "--cascade-max-colour" in p.stderr
+    assert not (tmp_path / "c.mem").exists()  # refused before anything is written
     assert "objects" in run("bench", "--help").stdout
 
 
@@ -164,14 +173,71 @@ def test_cascades_learned_in_the_loop_find_a_held_out_view(tmp_path, frames):
     with Memory(path) as mem:
         learner = ObjectLearner(mem, min_members=3, cascade=True, cascade_params=SMALL_CASCADE)
         assert set(learner.cascades) >= {g1, g19}
-        s = _plain_view(1, 60, seed=3)  # a view never shown
-        res = learner.step(s.image, "held_out")
-        x, y, w, h = s.objects[0].bbox
-        hits = [c for c in res.cascade_detections if c.label == g1
-                and x <= c.center[0] <= x + w and y <= c.center[1] <= y + h]
-        assert hits
-        obs = [o["data"] for o in mem.observations("detection") if o["image_id"] == "held_out"]
-        assert any(o["detector"] == "cascade" and o["group_id"] == g1 for o in obs)
+        # views never shown. Both small cascades fire on both objects (two boxes of one
+        # shape); the place goes to the group whose colours the window matches.
+        for obj, gid in ((1, g1), (19, g19)):
+            s = _plain_view(obj, 60, seed=3)
+            res = learner.step(s.image, f"held_out{obj}")
+            x, y, w, h = s.objects[0].bbox
+            on_object = [c.label for c in res.cascade_detections
+                         if x <= c.center[0] <= x + w and y <= c.center[1] <= y + h]
+            assert on_object == [gid], (obj, res.cascade_detections)
+            obs = [o["data"] for o in mem.observations("detection")
+                   if o["image_id"] == f"held_out{obj}" and o["data"]["detector"] == "cascade"]
+            assert any(o["group_id"] == gid for o in obs)
+            assert all(o["neighbours"] > learner.cascade_neighbours for o in obs)
+
+
+def _windows(x: int, y: int, side: int, n: int, seed: int) -> np.ndarray:
+    """``n`` raw windows jittered around one place, as a cascade reports an object."""
+    rng = np.random.default_rng(seed)
+    j = rng.integers(-2, 3, size=(n, 2))
+    return np.array([[x + a, y + b, side, side] for a, b in j])
+
+
+def test_best_cascade_windows_one_window_per_object_and_one_object_per_place():
+    raw = {
+        7: np.concatenate([_windows(50, 40, 60, 12, 0), _windows(200, 100, 40, 5, 1)]),
+        8: _windows(55, 45, 50, 6, 2),  # weaker, centred inside object 7's window
+        9: _windows(240, 20, 30, 3, 3),  # too few neighbours for the default 3
+    }
+    dets = best_cascade_windows(raw)
+    assert [d.label for d in dets] == [7]
+    (d,) = dets
+    assert d.neighbours == 12 and abs(d.bbox[0] - 50) <= 2 and abs(d.bbox[2] - 60) <= 2
+    # with a lower threshold object 9 counts; object 8 still loses its place to 7
+    assert sorted(d.label for d in best_cascade_windows(raw, min_neighbours=2)) == [7, 9]
+    # stricter than every group: nothing
+    assert best_cascade_windows(raw, min_neighbours=12) == []
+    # object 7 only at small sizes: its second place wins, and object 8 is free again
+    dets = best_cascade_windows(raw, sizes={7: (30, 45), 8: (0, 99), 9: (0, 99)})
+    assert {d.label: d.neighbours for d in dets} == {8: 6, 7: 5}
+
+
+def test_best_cascade_windows_gives_a_shared_place_to_the_matching_colour():
+    from curiosa.grouping import describe_crop
+
+    rng = np.random.default_rng(0)
+    frame = np.clip(rng.normal(128, 6, (240, 320, 3)), 0, 255).astype(np.uint8)
+    frame[40:100, 50:110] = (200, 30, 30)  # a red object
+    red = describe_crop(frame[46:94, 56:104]).chroma
+    blue = describe_crop(np.full((20, 20, 3), (30, 40, 200), np.uint8)).chroma
+    # the blue object's cascade fires on the red one with more windows than the red's
+    raw = {1: _windows(50, 40, 60, 12, 0), 2: _windows(52, 42, 58, 6, 1)}
+    chroma = {1: blue, 2: red}
+    assert [d.label for d in best_cascade_windows(raw)] == [1]
+    (d,) = best_cascade_windows(raw, image=frame, chroma=chroma)
+    assert d.label == 2 and d.neighbours == 6
+    # the colour only settles a shared place: alone, the blue cascade keeps its window
+    assert [d.label for d in best_cascade_windows({1: raw[1]}, image=frame,
+                                                   chroma=chroma)] == [1]
+    # unless windows far from their group's colours are dropped
+    assert best_cascade_windows({1: raw[1]}, image=frame, chroma=chroma,
+                                max_colour_distance=0.6) == []
+    assert [d.label for d in best_cascade_windows(raw, image=frame, chroma=chroma,
+                                                   max_colour_distance=0.6)] == [2]
+    with pytest.raises(ParameterError, match="max_colour_distance"):
+        best_cascade_windows(raw, max_colour_distance=0.6)
 
 
 def test_cascade_errors_name_the_problem(tmp_path, frames):
@@ -180,6 +246,12 @@ def test_cascade_errors_name_the_problem(tmp_path, frames):
             ObjectLearner(mem, cascade=True, cascade_params={"n_stagez": 3})
         with pytest.raises(ParameterError, match="min_hit_rate"):
             ObjectLearner(mem, cascade=True, cascade_params={"min_hit_rate": 2.0})
+        for bad in (-1, 2.5, "3", True):
+            with pytest.raises(ParameterError, match="cascade_neighbours"):
+                ObjectLearner(mem, cascade=True, cascade_neighbours=bad)
+        for bad in (0.0, 1.5, "0.6", True):
+            with pytest.raises(ParameterError, match="cascade_max_colour"):
+                ObjectLearner(mem, cascade=True, cascade_max_colour=bad)
         learner = ObjectLearner(mem, min_members=1)
         learner.step(frames[0][1], frames[0][0])
         gid = _group_of(mem, frames[0][0])

@@ -194,7 +194,8 @@ def test_sim_bench_end_to_end(tmp_path):
     assert "--world sim" in (tmp_path / "objects-sim.md").read_text()
     # the cascades of the learned objects: alone, and with SIFT (which can only add hits)
     cas = full["cascades"]
-    assert {"cascade-3", "cascade-12", "sift+cascade-3"} <= set(cas)
+    assert {"cascade-3", "cascade-12", "sift+cascade-3", "cascade-3-sized",
+            "cascade-3-by-neighbours", "cascade-3-colour"} <= set(cas)
     trained = cas["cascade-3"]["training"]
     assert trained and all(1 <= t["stages"] <= 3 for t in trained.values())
     n_hits = lambda d: sum(int(v.split("/")[0]) for v in d["per_object_hits"].values())  # noqa: E731

@@ -85,6 +85,14 @@ def learn_objects_command(
                                           "group that gets a detector (up to about a "
                                           "minute each) and run the learned cascades on "
                                           "every frame.")] = False,
+    cascade_neighbours: Annotated[int, typer.Option(
+        help="--cascade: a cascade's window counts when more than this many raw windows "
+        "group around it (OpenCV's minNeighbors). Higher is stricter: on the simulator "
+        "3 / 12 / 24 detect 38 / 23 / 15 % at 0.43 / 0.14 / 0.02 % false positives.")] = 3,
+    cascade_max_colour: Annotated[float, typer.Option(
+        help="--cascade: drop a window whose colours are farther than this from its "
+        "object's (chromaticity histogram distance, 0-1; 1 keeps every window, as the "
+        "thesis does).")] = 0.6,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
 ) -> None:
     """Learn objects on-line from images, a video, a camera or the simulator (thesis
@@ -107,12 +115,18 @@ def learn_objects_command(
         raise ParameterError(f"--sim must be >= 1 object, got {sim}")
     if every < 1:
         raise ParameterError(f"--every must be >= 1, got {every}")
+    if cascade_neighbours < 0:
+        raise ParameterError(f"--cascade-neighbours must be >= 0, got {cascade_neighbours}")
+    if not 0.0 < cascade_max_colour <= 1.0:
+        raise ParameterError(
+            f"--cascade-max-colour must be in (0, 1], got {cascade_max_colour}")
     mem = Memory(memory)  # first: a foreign or damaged file is refused before any work
     try:
         if config is None:
             config = "default" if sim is not None else "robot-mbd"
         _learn(mem, memory, images, video, camera, out, min_members, method, p, config,
-               every, max_frames, budget_ms, quiet, cascade, (sim, sim_photos, seed))
+               every, max_frames, budget_ms, quiet, cascade, (sim, sim_photos, seed),
+               cascade_neighbours=cascade_neighbours, cascade_max_colour=cascade_max_colour)
     finally:
         mem.close()
 
@@ -139,7 +153,8 @@ def _frames_from_sim(n: int, photos: Path, seed: int, every: int
 
 
 def _learn(mem, memory, images, video, camera, out, min_members, method, p, config, every,
-           max_frames, budget_ms, quiet, cascade, sim=(None, None, 0)) -> None:
+           max_frames, budget_ms, quiet, cascade, sim=(None, None, 0),
+           cascade_neighbours: int = 3, cascade_max_colour: float = 0.6) -> None:
     import cv2
     from tqdm import tqdm
 
@@ -173,7 +188,9 @@ def _learn(mem, memory, images, video, camera, out, min_members, method, p, conf
 
     out_dir = out if out is not None else memory.with_name(memory.name + ".gallery")
     learner = ObjectLearner(mem, min_members=min_members, method=method, p=p,
-                            config=config, budget_ms=budget_ms, cascade=cascade)
+                            config=config, budget_ms=budget_ms, cascade=cascade,
+                            cascade_neighbours=cascade_neighbours,
+                            cascade_max_colour=cascade_max_colour)
     done = skipped = n_det = 0
     bar = tqdm(total=total, desc="learning", unit="frame", disable=quiet)
     try:

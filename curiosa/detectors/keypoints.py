@@ -200,6 +200,7 @@ def _axis_cells():
 
 
 _LITE_AXIS_CELL, _LITE_AXIS_W = _axis_cells()
+_LITE_AXIS_N = (_LITE_AXIS_W > 0).sum(axis=1).astype(np.int64)  # cells per sample row
 _LITE_DGRID = ((np.arange(-1, _LITE_SAMPLES + 1) + 0.5) / (_LITE_SAMPLES / 4) - 2).astype(
     np.float32)  # descriptor sample grid (cell units), one-sample border
 _LITE_OGRID = np.ascontiguousarray(_LITE[3][1, : _LITE_ORI + 2])  # orientation grid (radii)
@@ -209,7 +210,8 @@ _LITE_GAUSS = np.exp(-(_LITE_DGRID[1:-1, None] ** 2 + _LITE_DGRID[None, 1:-1] **
 
 # -- numba kernels of "lite" (compiled on first use and cached on disk) -----------------
 
-@numba.njit(cache=True, nogil=True)
+# no NaN or infinity in images: the 3 x 3 x 3 maxima vectorise (the same values)
+@numba.njit(cache=True, nogil=True, fastmath={"nnan", "ninf"})
 def _lite_extrema(G, first, last, thr0, contrast, edge):
     """Refined DoG extrema of the Gaussian stack ``G`` (n, h, w) on layers first..last.
 
@@ -422,39 +424,43 @@ def _lite_orientation_hist(smp, weight):
 
 
 @numba.njit(cache=True, nogil=True, fastmath=True)
-def _lite_descriptors(smp, cell, cell_w, gauss):
+def _lite_descriptors(smp, cell, cell_w, n_cell, gauss):
     """64-d SURF-like descriptors from each keypoint's (ng, ng) grid of samples (rotated
     with it): sums of the gradients along its axes (du, dv) and of their absolute values
-    over 4 x 4 cells; ``cell``, ``cell_w``: the two cells (and bilinear weights) each
-    sample row or column feeds; ``gauss``: the samples' weights. Not normalised."""
+    over 4 x 4 cells; ``cell``, ``cell_w``: the cells (and bilinear weights) each sample
+    row or column feeds, ``n_cell``: how many (1 or 2); ``gauss``: the samples' weights.
+    Not normalised.
+
+    A sample feeds 1-4 cells (2.25 on average); the four sums of a cell are side by side,
+    so that they are updated together. Skipping the zero-weight cells (+0 added: no
+    change) and this layout cost a seventh less than updating four cells per sample.
+    """
     n, ng, _ = smp.shape
     ni = ng - 2
     out = np.zeros((n, 64), np.float32)
-    acc = np.zeros((4, 16), np.float32)
+    acc = np.zeros((16, 4), np.float32)
     for k in range(n):
         acc[:] = 0.0
         for r in range(ni):
-            r0 = cell[r, 0] * 4
-            r1 = cell[r, 1] * 4
-            w0 = cell_w[r, 0]
-            w1 = cell_w[r, 1]
             for c in range(ni):
                 g = gauss[r, c]
                 du = (smp[k, r + 1, c + 2] - smp[k, r + 1, c]) * g
                 dv = (smp[k, r + 2, c + 1] - smp[k, r, c + 1]) * g
                 adu = abs(du)
                 adv = abs(dv)
-                c0 = cell[c, 0]
-                c1 = cell[c, 1]
-                for q, wt in ((r0 + c0, w0 * cell_w[c, 0]), (r0 + c1, w0 * cell_w[c, 1]),
-                              (r1 + c0, w1 * cell_w[c, 0]), (r1 + c1, w1 * cell_w[c, 1])):
-                    acc[0, q] += wt * du
-                    acc[1, q] += wt * dv
-                    acc[2, q] += wt * adu
-                    acc[3, q] += wt * adv
+                for a in range(n_cell[r]):
+                    q0 = cell[r, a] * 4
+                    wr = cell_w[r, a]
+                    for b in range(n_cell[c]):
+                        q = q0 + cell[c, b]
+                        wt = wr * cell_w[c, b]
+                        acc[q, 0] += wt * du
+                        acc[q, 1] += wt * dv
+                        acc[q, 2] += wt * adu
+                        acc[q, 3] += wt * adv
         for j in range(4):
             for q in range(16):
-                out[k, j * 16 + q] = acc[j, q]
+                out[k, j * 16 + q] = acc[q, j]
     return out
 
 
@@ -491,6 +497,49 @@ def _orientation_peaks(hs):
                 th[m] = np.float32((np.float64(b) + np.float64(frac)) * (2 * np.pi / 36))
                 m += 1
     return pk[:m], pb[:m], th[:m]
+
+
+@numba.njit(cache=True, nogil=True)
+def _by_key(order, key, n_keys):
+    """``order`` stably sorted by ``key[order]`` (integers 0..n_keys-1; counting sort)."""
+    cnt = np.zeros(n_keys + 1, np.int64)
+    for i in order:
+        cnt[key[i] + 1] += 1
+    for c in range(n_keys):
+        cnt[c + 1] += cnt[c]
+    out = np.empty_like(order)
+    for i in order:
+        out[cnt[key[i]]] = i
+        cnt[key[i]] += 1
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _spread_order(cell, key, n_cells):
+    """Round robin over cells: the first (smallest ``key``) of every cell, in cell order
+    among equal keys, then the second, ...; within a round by ``key``. The same
+    permutation as numpy's ``o[lexsort((key[o], rank))]`` with ``o = lexsort((key,
+    cell))`` and ``rank`` the position in its cell, for half the time (two stable sorts
+    by ``key`` and two counting sorts instead of two lexsorts and the ranks' array
+    operations)."""
+    n = len(cell)
+    by_key = np.argsort(key, kind="mergesort")  # stable
+    order = _by_key(by_key, cell, n_cells)  # by cell, then key, then index
+    rank = np.empty(n, np.int64)
+    pos = np.zeros(n_cells, np.int64)
+    for j in range(n):
+        c = cell[order[j]]
+        rank[j] = pos[c]
+        pos[c] += 1
+    ko = np.empty(n, key.dtype)
+    for j in range(n):
+        ko[j] = key[order[j]]
+    # positions j of ``order`` by (rank, key, j)
+    sel = _by_key(np.argsort(ko, kind="mergesort"), rank, max(n, 1))
+    out = np.empty(n, np.int64)
+    for j in range(n):
+        out[j] = order[sel[j]]
+    return out
 
 
 def _remap_by_layer(layers, mx, my, bounds):
@@ -591,11 +640,7 @@ class LiteFeatures:
             # high-contrast background
             h, w = g.shape
             cell = (np.minimum(K[:, 1] * 4 // h, 3) * 4 + np.minimum(K[:, 0] * 4 // w, 3))
-            order = np.lexsort((-K[:, 3], cell))
-            cs = cell[order].astype(np.int64)
-            first = np.r_[0, np.flatnonzero(np.diff(cs)) + 1]
-            rank = np.arange(len(cs)) - np.repeat(first, np.diff(np.r_[first, len(cs)]))
-            K = K[order[np.lexsort((-K[order, 3], rank))]]
+            K = K[_spread_order(cell.astype(np.int64), -K[:, 3], 16)]
         else:
             K = K[np.argsort(-K[:, 3], kind="stable")]
         K = K[: self.nfeatures]
@@ -607,28 +652,31 @@ class LiteFeatures:
         """Refined DoG extrema of a [0, 1] float32 image (:func:`_lite_extrema`).
 
         Returns (n, 8) float32 rows (x, y, size in image pixels, |contrast|, index in
-        ``layers``, sigma, x, y in the layer's pixels) and the Gaussian layers they lie in.
+        ``layers``, sigma, x, y in the layer's pixels) and the Gaussian layers they lie in
+        (those searched, of every stack; some may hold no keypoint).
         """
         thr0 = 0.25 * self.contrast  # SIFT's pre-test: 0.5 * contrast / layers
-        found, layers = [], []
+        found, layers, res_of, first_of, sigmas = [], [], [], [], []
         for res, sig, gs, ext in self._stacks(img):
             E = _lite_extrema(gs, ext.start, ext.stop - 1, thr0, self.contrast, self.edge)
-            if not len(E):
-                continue
-            li = E[:, 4].astype(np.int64)
-            s = np.asarray(sig, np.float64)[li] * 2.0 ** (E[:, 2] / 2)
-            used = np.unique(li)
-            remap = np.full(len(sig), -1, np.int64)
-            remap[used] = np.arange(len(layers), len(layers) + len(used))
-            layers.extend(gs[u] for u in used)
-            # found per layer (as the layer order of ``layers``), row-major in each: the
-            # kernel's order
-            F = np.empty((len(E), 8), np.float32)
-            F[:, 0], F[:, 1], F[:, 2] = E[:, 0] / res, E[:, 1] / res, 2 * s / res
-            F[:, 3], F[:, 4], F[:, 5] = E[:, 3], remap[li], s
-            F[:, 6:] = E[:, :2]
-            found.append(F)
-        K = np.vstack(found) if found else np.zeros((0, 8), np.float32)
+            # the stack's layers ext.start.. are layers[len(layers)..]: E's layer index
+            # (column 4) minus ext.start plus that offset indexes ``layers``
+            first_of.append(len(layers) - ext.start)
+            layers.extend(gs[u] for u in ext)
+            sigmas.extend(sig[u] for u in ext)
+            res_of.append(res)
+            found.append(E)
+        # all stacks at once: a dozen array operations per frame instead of per stack
+        # (row by row the same arithmetic and dtypes as per stack)
+        E = np.vstack(found) if found else np.zeros((0, 5), np.float32)
+        counts = [len(e) for e in found]
+        li = E[:, 4].astype(np.int64) + np.repeat(np.array(first_of, np.int64), counts)
+        res = np.repeat(np.array(res_of, np.float64), counts)
+        s = np.asarray(sigmas, np.float64)[li] * 2.0 ** (E[:, 2] / 2)
+        K = np.empty((len(E), 8), np.float32)
+        K[:, 0], K[:, 1] = E[:, 0] / res.astype(np.float32), E[:, 1] / res.astype(np.float32)
+        K[:, 2], K[:, 3], K[:, 4], K[:, 5] = 2 * s / res, E[:, 3], li, s
+        K[:, 6:] = E[:, :2]
         return K, layers
 
     def _describe(self, K: np.ndarray, layers: list[np.ndarray]):
@@ -654,7 +702,7 @@ class LiteFeatures:
         mx, my = _grid_maps(x0[pk], y0[pk], hc, hsn, _LITE_DGRID)
         smp = _remap_by_layer(layers, mx, my, np.searchsorted(lp[pk], nl))
         desc = _lite_descriptors(smp.reshape(len(pk), nd, nd), _LITE_AXIS_CELL, _LITE_AXIS_W,
-                                 _LITE_GAUSS)
+                                 _LITE_AXIS_N, _LITE_GAUSS)
         desc *= 512.0 / (np.linalg.norm(desc, axis=1, keepdims=True) + 1e-7)
         # back to the keypoints' order (then the orientations' bins)
         o = np.lexsort((pb, perm[pk]))
@@ -1005,7 +1053,8 @@ def _ivf_scan(Qq, Q, Xq, X, ids, offs, cdist, c2, n_probe, k, kq):
 
     Candidates are ranked on int8 codes (``Xq``, flat, each list's block (dc, members)
     row-major: a quarter of the memory traffic of float32; the queries' codes ``Qq`` the
-    same integers as float32, converted once rather than for every candidate), the ``kq``
+    same integers as float32, and each list's converted once per call, rather than for
+    every candidate), the ``kq``
     best by code distance are re-ranked on the float vectors. The lists are visited in
     turn, each with all the queries that probe it, so that every list is read from memory
     once per call. Returns (nq, k) int32 indices
@@ -1059,22 +1108,44 @@ def _ivf_scan(Qq, Q, Xq, X, ids, offs, cdist, c2, n_probe, k, kq):
     for c in range(n_lists):
         big = max(big, offs[c + 1] - offs[c])
     buf = np.empty(big, np.float32)
+    fbuf = np.empty(big * dc, np.float32)
     for c in range(n_lists):
         a0, a1 = offs[c], offs[c + 1]
         nm = a1 - a0
-        blk = Xq[a0 * dc : a1 * dc].reshape(dc, nm)
+        if cnt[c + 1] == cnt[c]:
+            continue
+        # the list's codes as float32 once, for all the queries that probe it (4 on
+        # average), rather than converted again for every query
+        xs = Xq[a0 * dc : a1 * dc]
+        fl = fbuf[: dc * nm]
+        for i in range(dc * nm):
+            fl[i] = np.float32(xs[i])
+        blk = fl.reshape(dc, nm)
         dist = buf[:nm]
         for t_ in range(cnt[c], cnt[c + 1]):
             q = qs[t_]
             qrow = Qq[q]
-            # in float32 (exact: integers below 2^24), 8 or 16 to a vector; numba widens
-            # integer arithmetic to 64 bits
+            # in float32 (exact: integers below 2^24, so that the order of the sums does
+            # not matter), 8 or 16 to a vector; numba would widen integer arithmetic to
+            # 64 bits. Four dimensions per pass: a quarter of the loads and stores of
+            # ``dist`` and of the loops' overhead (lists are short)
             dist[:] = 0.0
-            for j in range(dc):
-                qj = qrow[j]
-                xr = blk[j]
+            j = 0
+            while j + 4 <= dc:
+                q0, q1, q2, q3 = qrow[j], qrow[j + 1], qrow[j + 2], qrow[j + 3]
+                x0, x1, x2, x3 = blk[j], blk[j + 1], blk[j + 2], blk[j + 3]
                 for m in range(nm):
-                    t = qj - np.float32(xr[m])
+                    t0 = q0 - x0[m]
+                    t1 = q1 - x1[m]
+                    t2 = q2 - x2[m]
+                    t3 = q3 - x3[m]
+                    dist[m] += (t0 * t0 + t1 * t1) + (t2 * t2 + t3 * t3)
+                j += 4
+            for j_ in range(j, dc):
+                qj = qrow[j_]
+                xr = blk[j_]
+                for m in range(nm):
+                    t = qj - xr[m]
                     dist[m] += t * t
             nc = n_c[q]
             worst = cd[q, kq - 1] if nc == kq else np.float32(np.inf)
@@ -1273,6 +1344,34 @@ def _best_pose_cells(keys, tid, n_templates, per_template):
     return keep
 
 
+@numba.njit(cache=True, nogil=True)
+def _pose_keys(rot, lsc, tid):
+    """Cell keys (4 grids, n) of the matches' rotations (degrees, [0, 360)) and log2
+    scales (float32; NaN or infinite: unknown, put in cell 0), and which are known.
+    The numpy version's twenty small array operations cost eight times as much (0.18
+    ms for 325 matches); the arithmetic (float32, floor, clip to +-7.9) is the same,
+    value for value."""
+    n = len(rot)
+    keys = np.empty((4, n), np.int64)
+    known = np.empty(n, np.bool_)
+    lo, hi = np.float32(-7.9), np.float32(7.9)
+    for i in range(n):
+        r, ls = rot[i], lsc[i]
+        kn = np.isfinite(r) and np.isfinite(ls)
+        known[i] = kn
+        if not kn:
+            r, ls = np.float32(0.0), np.float32(0.0)
+        ls = min(max(ls, lo), hi)
+        g = 0
+        for dr in (np.float32(0.0), np.float32(0.5)):
+            rb = np.int64(np.floor(r / np.float32(_ROT_BIN) + dr)) % _N_ROT
+            for ds in (np.float32(0.0), np.float32(0.5)):
+                sb = np.int64(np.floor(ls + np.float32(8.0) + ds))  # 0..16
+                keys[g, i] = (tid[i] * _N_ROT + rb) * 17 + sb
+                g += 1
+    return keys, known
+
+
 def _pose_cluster(
     tid: np.ndarray, src_attr: np.ndarray, dst_attr: np.ndarray, n_templates: int
 ) -> np.ndarray:
@@ -1290,20 +1389,11 @@ def _pose_cluster(
     rot = (dst_attr[:, 0] - src_attr[:, 0]) % 360.0
     with np.errstate(divide="ignore", invalid="ignore"):
         lsc = np.log2(dst_attr[:, 1] / src_attr[:, 1])
-    known = np.isfinite(rot) & np.isfinite(lsc)
-    rot = np.where(known, rot, 0.0)
-    lsc = np.clip(np.where(known, lsc, 0.0), -7.9, 7.9)
     # per template: the most voted cell over the four grids (first grid wins ties; within
     # a grid, the smallest cell key), see :func:`_best_pose_cells`
-    keys = np.empty((4, n), np.int64)
-    g = 0
-    for dr in (0.0, 0.5):
-        rb = np.floor(rot / _ROT_BIN + dr).astype(np.int64) % _N_ROT
-        for ds in (0.0, 0.5):
-            sb = np.floor(lsc + 8.0 + ds).astype(np.int64)  # 0..16
-            keys[g] = (tid * _N_ROT + rb) * 17 + sb
-            g += 1
-    keep = _best_pose_cells(keys, np.asarray(tid, np.int64), int(n_templates), _N_ROT * 17)
+    tid = np.asarray(tid, np.int64)
+    keys, known = _pose_keys(np.asarray(rot, np.float32), np.asarray(lsc, np.float32), tid)
+    keep = _best_pose_cells(keys, tid, int(n_templates), _N_ROT * 17)
     return keep | ~known
 
 
