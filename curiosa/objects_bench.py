@@ -343,8 +343,8 @@ def _cascade_detections(cascades: dict, tests, neighbours=CASCADE_NEIGHBOURS,
     for every neighbour threshold and variant (:data:`CASCADE_VARIANTS`): keys ``(k,
     variant)``. ``sizes``: {gid: (smallest, largest) window side}; ``chroma``: {gid:
     chromaticity histogram}. Variants whose inputs are missing are skipped. Returns the
-    detections per key and test, and the ms per frame of all cascades with the loop's
-    rule."""
+    detections per key and test, and the ms per frame of all cascades with the first
+    variant's rule (the colour settles shared places; the filter is not timed)."""
     from .learning import best_cascade_windows, raw_cascade_windows
 
     keys = [(k, v) for v in variants for k in neighbours
@@ -352,7 +352,7 @@ def _cascade_detections(cascades: dict, tests, neighbours=CASCADE_NEIGHBOURS,
     out: dict = {key: [] for key in keys}
     ms = []
     for s, _target in tests:
-        t0 = time.perf_counter()  # what the loop spends: all cascades, its rule at keys[0]
+        t0 = time.perf_counter()  # all cascades and the rule of keys[0]
         raw = raw_cascade_windows(cascades, s.image)
         for i, (k, v) in enumerate(keys):
             colour = dict(image=s.image, chroma=chroma) if v != "by-neighbours" and chroma \
@@ -378,7 +378,7 @@ def _learned_sizes(grouper, gids, margin: float, factor: float = CASCADE_SIZE_RA
 
 
 def _cascade_measures(grouper, big, learn_scenes, tests, learned, params, keypoint_runs,
-                      progress) -> dict:
+                      progress) -> tuple[dict, list]:
     """The cascades' detection measures (``cascade-<k>`` for each neighbour threshold) and
     those of keypoints or cascade together (``<method>+cascade-<k>``), and the detections
     per test at the first (loosest) threshold, for the gallery. One cascade per
