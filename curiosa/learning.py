@@ -35,7 +35,8 @@ from .grouping import chroma_distance, describe_crop
 from .memory import Memory
 
 __all__ = ["CascadeDetection", "LOOP_CASCADE_PARAMS", "ObjectLearner", "StepResult",
-           "CASCADE_MAX_COLOUR", "best_cascade_windows", "cascade_negatives", "load_cascade",
+           "CASCADE_MAX_COLOUR", "best_cascade_windows", "cascade_negatives",
+           "check_cascade_params", "load_cascade",
            "other_object_groups", "raw_cascade_windows"]
 
 
@@ -136,6 +137,25 @@ LOOP_CASCADE_PARAMS: dict = {
     "max_training_time": 90.0,
     "progress": False,
 }
+
+
+def check_cascade_params(overrides: dict | None) -> dict:
+    """:data:`LOOP_CASCADE_PARAMS` with ``overrides``, checked before any training.
+
+    Raises
+    ------
+    ParameterError
+        Naming ``cascade_params`` and the unknown or invalid parameter, so that a bad
+        value is refused at once, not after minutes of work.
+    """
+    from .detectors.cascade import CascadeTrainer
+
+    params = {**LOOP_CASCADE_PARAMS, **(overrides or {})}
+    try:
+        CascadeTrainer(**params)._check_params()
+    except TypeError as exc:  # an unknown parameter name
+        raise ParameterError(f"cascade_params: {exc}") from None
+    return params
 
 
 @dataclass
@@ -341,8 +361,8 @@ class ObjectLearner:
     cascade_neighbours : int, default 3
         A cascade's window counts when more than this many raw windows group around it
         (OpenCV's ``minNeighbors``; :func:`best_cascade_windows`). Higher is stricter:
-        on the simulator 3 / 12 / 24 give 32 / 22 / 15 % detection at 7.3 / 2.6 / 1.0 %
-        false positives (README).
+        on the simulator (seed 0, with the colour filter) 3 / 12 / 24 give 38 / 23 / 15 %
+        detection at 0.43 / 0.14 / 0.02 % false positives (README).
     cascade_max_colour : float or None, default 0.6
         Drop a cascade's window whose chromaticity histogram is farther than this from its
         group's (histogram-intersection distance in (0, 1], :data:`CASCADE_MAX_COLOUR`): a
@@ -394,14 +414,8 @@ class ObjectLearner:
             raise ParameterError(
                 f"cascade_max_colour must be in (0, 1] or None, got {cascade_max_colour!r}")
         self.cascade_max_colour = cascade_max_colour
-        self.cascade_params = {**LOOP_CASCADE_PARAMS, **(cascade_params or {})}
-        if self.cascade:
-            from .detectors.cascade import CascadeTrainer
-
-            try:  # unknown or invalid parameters are named now, not after a minute
-                CascadeTrainer(**self.cascade_params)._check_params()
-            except TypeError as exc:
-                raise ParameterError(f"cascade_params: {exc}") from None
+        self.cascade_params = (check_cascade_params(cascade_params) if self.cascade
+                               else {**LOOP_CASCADE_PARAMS, **(cascade_params or {})})
         self.detector = KeypointDetector(method, budget_ms=budget_ms, threads=threads)
         self._negatives: dict[int, deque] = {}  # cascade only: recent blacked-out frames
         # cascade only: recent frames with every fragment painted black (unlabelled frames
@@ -480,8 +494,9 @@ class ObjectLearner:
         place, the one whose group's colours the window matches better keeps it."""
         if not self.cascades:
             return []
+        # the learned groups only (a dict lookup each), not every group of the memory
         grouper = self.memory.grouper
-        chroma = {g.id: g.chroma for g in grouper.groups_ if g.id in self.cascades}
+        chroma = {gid: grouper.group(gid).chroma for gid in self.cascades}
         colour = image.ndim == 3
         return best_cascade_windows(raw_cascade_windows(self.cascades, image),
                                     self.cascade_neighbours, image=image, chroma=chroma,

@@ -90,6 +90,7 @@ from .learning import (
     CASCADE_MAX_COLOUR,
     CASCADE_OTHER_FRAMES,
     cascade_negatives,
+    check_cascade_params,
 )
 from .robot import Context, SimulatedWorld, object_catalogue  # pybullet loads on first use
 from .scenes import (
@@ -823,13 +824,7 @@ def run_objects_bench(coil, backgrounds, n_objects: int = 20, n_scale: int = 50,
         raise ParameterError(f"world must be 'coil' or 'sim', got {world!r}")
     cp = {**BENCH_CASCADE_PARAMS, **(cascade_params or {})} if cascades else None
     if cp is not None:  # named now, not after the pipeline's minutes of work
-        from .detectors.cascade import CascadeTrainer
-        from .learning import LOOP_CASCADE_PARAMS
-
-        try:
-            CascadeTrainer(**{**LOOP_CASCADE_PARAMS, **cp})._check_params()
-        except TypeError as exc:
-            raise ParameterError(f"cascade_params: {exc}") from None
+        check_cascade_params(cp)
     t_start = time.perf_counter()
     cv2.setRNGSeed(seed)  # RANSAC; FLANN's randomised trees
     if world == "coil":
