@@ -34,19 +34,19 @@ Measures
   negative test scenes. The detection rate is over all learned objects (an object without
   a detector misses all its views) and, in brackets, over those with a detector.
 * **Cascade detection** (thesis 81.3 %, ``cascades=True``, full pipeline only): a
-  Viola–Jones cascade per learned object, trained from its largest detector group
+  Viola–Jones cascade for every detector group, as the learning loop trains them
+  (``cascade_groups="all"``), or for each learned object's largest group (``"largest"``)
   (positives: the group's fragments; negatives: their source frames with the fragment
   painted black, other learning frames with everything cut from them painted black, and
   fragments of the groups of other colours). Per test frame the learning loop's rule
   (:func:`curiosa.learning.best_cascade_windows`): each cascade reports its best window
-  (most neighbours), and one place shows one object (of two windows, one centred in the
-  other, the one whose colours are closer to its group's stays), at 3, 12 and 24
-  neighbours. Variants (:data:`CASCADE_VARIANTS`): only windows within
-  ``CASCADE_SIZE_RANGE`` of the size the object was learned at ("sized"); a shared place
-  to the most windows ("by-neighbours", session 7's rule); windows whose colours are
-  farther than ``CASCADE_COLOUR_MAX`` from the group's dropped ("colour"). Hits and false
-  positives as for the keypoints. Also "SIFT or cascade": the union of both detectors'
-  reports.
+  (most neighbours) unless its colours are farther than ``CASCADE_COLOUR_MAX`` from its
+  group's, and one place shows one object (of two windows, one centred in the other, the
+  one whose colours are closer to its group's stays), at 3, 12 and 24 neighbours.
+  Variants (:data:`CASCADE_VARIANTS`): without the colour filter ("no-filter"); without
+  it and a shared place to the most windows ("by-neighbours", session 7's rule). Hits
+  and false positives as for the keypoints. Also "SIFT or cascade": the union of both
+  detectors' reports.
 * Two pipelines: **full** (curiosa's extraction -> grouping -> detectors, unsupervised) and
   **oracle extraction** (the target's true cut-out is the only fragment: grouping and
   detectors measured free of the extraction's current quality).
@@ -92,6 +92,7 @@ from .learning import (
     cascade_negatives,
     check_cascade_params,
 )
+from .parallel import parallel_map
 from .robot import Context, SimulatedWorld, object_catalogue  # pybullet loads on first use
 from .scenes import (
     Placed,
@@ -268,14 +269,23 @@ def _evaluate(det: KeypointDetector | None, gid_obj: dict[int, int], tests,
 #: parameters (:data:`curiosa.learning.LOOP_CASCADE_PARAMS`) with a cap of 20 stages
 #: instead of its 16 stages or 90 s, so that a run does not depend on the machine's load.
 BENCH_CASCADE_PARAMS: dict = {"max_training_time": None, "n_stages": 20}
-#: "sized" cascade detections keep windows within this factor of the learned size
-CASCADE_SIZE_RANGE = 1.6
 CASCADE_NEIGHBOURS = (3, 12, 24)  # detectMultiScale's default; cascade.md's thesis point; stricter
 
 
+def _train_group_cascade(job) -> tuple[str, dict]:
+    """One group's cascade (a dask task): its OpenCV XML and a training report."""
+    from .detectors.cascade import train_cascade
+
+    gid, crops, masks, negatives, kw = job
+    tr = train_cascade(crops, masks, negatives, random_state=gid, **kw)
+    return tr.to_xml_string(), {
+        "stages": len(tr.stages_), "weak": sum(len(st) for st, _ in tr.stages_),
+        "training_s": round(tr.training_time_, 1), "negative_frames": len(negatives)}
+
+
 def _group_cascades(grouper, big: dict[int, int], learn_scenes, params: dict,
-                    progress: bool, other_frames: int | None = None
-                    ) -> tuple[dict, dict]:
+                    progress: bool, other_frames: int | None = None, workers: int | None = 0,
+                    scheduler: str | None = None) -> tuple[dict, dict]:
     """A Viola–Jones cascade for every detector group. Positives: the group's fragments,
     augmented. Negatives: the source frames of its fragments with the fragment's box
     painted black (the thesis's choice); up to ``other_frames`` of the other learning
@@ -284,8 +294,9 @@ def _group_cascades(grouper, big: dict[int, int], learn_scenes, params: dict,
     the fragments of the other groups whose chromaticity differs from this one's
     (:func:`curiosa.learning.other_object_groups`): the other objects
     (:func:`curiosa.learning.cascade_negatives`, as in the learning loop).
+    The groups are trained in parallel on ``workers`` local dask processes (0: in this
+    process) or on the cluster at ``scheduler``.
     Returns ``{gid: cv2.CascadeClassifier}`` and a training report."""
-    from .detectors.cascade import train_cascade
     from .learning import LOOP_CASCADE_PARAMS, load_cascade
 
     if other_frames is None:
@@ -303,13 +314,8 @@ def _group_cascades(grouper, big: dict[int, int], learn_scenes, params: dict,
             img[y : y + h, x : x + w] = 0
         return img
 
-    cascades, report = {}, {}
-    it = sorted(big)
-    if progress:
-        from tqdm import tqdm
-
-        it = tqdm(it, desc="training cascades", unit="group", leave=False)
-    for gid in it:
+    jobs = []
+    for gid in sorted(big):
         g = grouper.group(gid)
         rest = [i for i in scenes if i not in g.image_ids]
         pick = (np.linspace(0, len(rest) - 1, min(other_frames, len(rest))).astype(int)
@@ -319,91 +325,84 @@ def _group_cascades(grouper, big: dict[int, int], learn_scenes, params: dict,
             [blacked(rest[i], cut.get(rest[i], [])) for i in pick], g, grouper.groups_,
             lambda h: [m.crop for m in h.members[:CASCADE_GROUP_FRAGMENTS]],
             max_distance=grouper.t_chroma)
-        tr = train_cascade([m.crop for m in g.members], [m.mask for m in g.members],
-                           negatives, random_state=gid, **kw)
-        cascades[gid] = load_cascade(tr.to_xml_string())
-        report[gid] = {"stages": len(tr.stages_), "weak": sum(len(st) for st, _ in tr.stages_),
-                       "training_s": round(tr.training_time_, 1),
-                       "negative_frames": len(negatives)}
+        jobs.append((gid, [m.crop for m in g.members], [m.mask for m in g.members],
+                     negatives, kw))
+    trained = parallel_map(_train_group_cascade, jobs, workers=workers, scheduler=scheduler,
+                           desc="training cascades", progress=progress, scatter=True)
+    cascades, report = {}, {}
+    for (gid, *_), (xml, rep) in zip(jobs, trained, strict=True):
+        cascades[gid] = load_cascade(xml)
+        report[gid] = rep
     return cascades, report
 
 
-#: The variants of the cascades' detection rule the bench reports: a shared place to the
-#: better colour (key ""); only windows of the learned size ("sized"); a shared place to
-#: the most windows (session 7's rule); and, the learning loop's default, windows whose
-#: colours are far from the group's dropped first ("colour": histogram distance >
-#: CASCADE_COLOUR_MAX).
-CASCADE_VARIANTS = ("", "sized", "by-neighbours", "colour")
+#: The variants of the cascades' detection rule the bench reports: the learning loop's
+#: rule (key ""; windows whose colours are farther than CASCADE_COLOUR_MAX from their
+#: group's dropped, a shared place to the better colour); the same without the colour
+#: filter ("no-filter"); and session 7's rule, no filter and a shared place to the most
+#: windows ("by-neighbours").
+CASCADE_VARIANTS = ("", "no-filter", "by-neighbours")
 CASCADE_COLOUR_MAX = CASCADE_MAX_COLOUR  # the loop's default
 
 
-def _cascade_detections(cascades: dict, tests, neighbours=CASCADE_NEIGHBOURS,
-                        sizes: dict | None = None, chroma: dict | None = None,
+#: Which detector groups get a cascade: every one, as in the learning loop, or each
+#: learned object's largest (the bench's choice until session 9; it needs the labels).
+CASCADE_GROUPS = ("all", "largest")
+
+
+def _cascade_detections(cascades: dict, tests, chroma: dict, neighbours=CASCADE_NEIGHBOURS,
                         variants=CASCADE_VARIANTS):
     """The cascade detections per test frame (:func:`curiosa.learning.best_cascade_windows`)
     for every neighbour threshold and variant (:data:`CASCADE_VARIANTS`): keys ``(k,
-    variant)``. ``sizes``: {gid: (smallest, largest) window side}; ``chroma``: {gid:
-    chromaticity histogram}. Variants whose inputs are missing are skipped. Returns the
-    detections per key and test, and the ms per frame of all cascades with the first
-    variant's rule (the colour settles shared places; the filter is not timed)."""
+    variant)``. ``chroma``: {gid: chromaticity histogram}. Returns the detections per key
+    and test, and the ms per frame of all cascades and the loop's rule (the first
+    variant at the first threshold)."""
     from .learning import best_cascade_windows, raw_cascade_windows
 
-    keys = [(k, v) for v in variants for k in neighbours
-            if (v != "sized" or sizes) and (v in ("by-neighbours", "sized") or chroma)]
+    keys = [(k, v) for v in variants for k in neighbours]
     out: dict = {key: [] for key in keys}
     ms = []
     for s, _target in tests:
         t0 = time.perf_counter()  # all cascades and the rule of keys[0]
         raw = raw_cascade_windows(cascades, s.image)
         for i, (k, v) in enumerate(keys):
-            colour = dict(image=s.image, chroma=chroma) if v != "by-neighbours" and chroma \
-                else {}
+            colour = {} if v == "by-neighbours" else dict(image=s.image, chroma=chroma)
             out[(k, v)].append(best_cascade_windows(
-                raw, k, sizes if v == "sized" else None, **colour,
-                max_colour_distance=CASCADE_COLOUR_MAX if v == "colour" else None))
+                raw, k, **colour, max_colour_distance=CASCADE_COLOUR_MAX if v == "" else None))
             if i == 0:
                 ms.append((time.perf_counter() - t0) * 1000.0)
     return out, ms
 
 
-def _learned_sizes(grouper, gids, margin: float, factor: float = CASCADE_SIZE_RANGE) -> dict:
-    """Window sides a group's object is expected at: its fragments' median larger side
-    (plus the window's free ``margin`` on both sides), divided and multiplied by
-    ``factor``."""
-    margin = 1.0 + 2.0 * margin
-    out = {}
-    for gid in gids:
-        side = float(np.median([max(m.bbox[2], m.bbox[3]) for m in grouper.group(gid).members]))
-        out[gid] = (side * margin / factor, side * margin * factor)
-    return out
-
-
 def _cascade_measures(grouper, big, learn_scenes, tests, learned, params, keypoint_runs,
-                      progress) -> tuple[dict, list]:
-    """The cascades' detection measures (``cascade-<k>`` for each neighbour threshold) and
-    those of keypoints or cascade together (``<method>+cascade-<k>``), and the detections
-    per test at the first (loosest) threshold, for the gallery. One cascade per
-    learned object, from its largest detector group (training is slow: about 1.5 minutes
-    per cascade on this machine)."""
+                      progress, groups: str = "all", workers: int | None = 0,
+                      scheduler: str | None = None) -> tuple[dict, list]:
+    """The cascades' detection measures (``cascade-<k>[-<variant>]`` for each neighbour
+    threshold and rule variant) and those of keypoints or cascade together
+    (``<method>+cascade-<k>...``), and the detections per test of the loop's rule at the
+    first (loosest) threshold, for the gallery. A cascade for every detector group, as
+    the learning loop trains them (``groups="all"``), or only for each learned object's
+    largest group (``"largest"``; training is slow: about 1.5 minutes per cascade on one
+    core of this machine)."""
     t0 = time.perf_counter()
-    largest: dict[int, int] = {}  # object -> its largest detector group
-    for gid, obj in big.items():
-        if obj not in largest or len(grouper.group(gid)) > len(grouper.group(largest[obj])):
-            largest[obj] = gid
-    big = {gid: obj for obj, gid in largest.items()}
-    cascades, report = _group_cascades(grouper, big, learn_scenes, params, progress)
+    if groups == "largest":
+        largest: dict[int, int] = {}  # object -> its largest detector group
+        for gid, obj in big.items():
+            if obj not in largest or len(grouper.group(gid)) > len(grouper.group(largest[obj])):
+                largest[obj] = gid
+        big = {gid: obj for obj, gid in largest.items()}
+    cascades, report = _group_cascades(grouper, big, learn_scenes, params, progress,
+                                       workers=workers, scheduler=scheduler)
     train_s = time.perf_counter() - t0
     gid_obj = {gid: big[gid] for gid in cascades}
-    from .learning import LOOP_CASCADE_PARAMS
-
-    margin = {**LOOP_CASCADE_PARAMS, **params}.get("margin", 0.08)
     per_k, ms = _cascade_detections(cascades, tests,
-                                    sizes=_learned_sizes(grouper, cascades, margin),
                                     chroma={g: grouper.group(g).chroma for g in cascades})
     res: dict = {}
     for (k, variant), dets in per_k.items():
         r = _evaluate(None, gid_obj, tests, learned, detections=dets, times=ms)
-        r["training_s_total"] = round(train_s, 1)
+        r["training_s_total"] = round(train_s, 1)  # wall clock, all workers
+        r["training_s_sum"] = round(sum(v["training_s"] for v in report.values()), 1)
+        r["cascade_groups"] = groups
         r["training"] = {str(g): v for g, v in report.items()}
         k = f"{k}-{variant}" if variant else k
         res[f"cascade-{k}"] = r
@@ -415,7 +414,8 @@ def _cascade_measures(grouper, big, learn_scenes, tests, learned, params, keypoi
 
 
 def _run_pipeline(kind, learn_scenes, tests, learned, views, config, p, min_members,
-                  methods, progress, cascade_params: dict | None = None):
+                  methods, progress, cascade_params: dict | None = None,
+                  cascade_kw: dict | None = None):
     grouper = FragmentGrouper()
     labels: dict[int, list[int]] = {}
     ok = strict = 0
@@ -460,7 +460,7 @@ def _run_pipeline(kind, learn_scenes, tests, learned, views, config, p, min_memb
     if cascade_params is not None:
         res["cascades"], shown = _cascade_measures(
             grouper, big, learn_scenes, tests, learned, cascade_params,
-            {methods[0]: kp_runs[methods[0]]}, progress)
+            {methods[0]: kp_runs[methods[0]]}, progress, **(cascade_kw or {}))
     return res, grouper, labels, dets, shown
 
 
@@ -579,7 +579,16 @@ def _gallery(path: Path, grouper, labels, det_pair, tests, n_groups=8, per_group
     panel = np.vstack(rows) if rows else np.zeros((cell, cell * per_group, 3), np.uint8)
     shots = []
     step = max(1, len(tests) // 6)
-    for i in range(0, len(tests), step)[:6]:
+    picks = list(range(0, len(tests), step))[:6]
+    if shown is not None:  # four frames with detections (when there are), two without
+        hit = [i for i in range(len(tests)) if shown[i]]
+        miss = [i for i in range(len(tests)) if not shown[i]]
+        hit = [hit[j] for j in np.linspace(0, len(hit) - 1, min(4, len(hit))).astype(int)] \
+            if hit else []
+        miss = [miss[j] for j in np.linspace(0, len(miss) - 1, min(6 - len(hit), len(miss))
+                                             ).astype(int)] if miss else []
+        picks = sorted(hit + miss)
+    for i in picks:
         s = tests[i][0]
         if shown is None:
             img = draw_detections(s.image, det_pair[0].detect(s.image, budget_ms=None))
@@ -675,7 +684,7 @@ def _sim_context(rooms: list, rng: np.random.Generator):
                                diffuse=float(rng.uniform(0.3, 0.5)))
 
 
-SIM_SESSION = 6  # learning views per session: one room, one light, one spot on the table
+SIM_SESSIONS = 3  # tutor sessions per learned object: each one room, light and spot
 
 
 def _sim_setup(target, pool, rooms, rng) -> dict:
@@ -742,8 +751,18 @@ def _sim_scene(world, catalogue, target, yaw, pool, rooms, rng, session=None,
     return Scene(obs.image, placed, background="sim")
 
 
+def sim_learn_angles(learn_views: int = len(LEARN_ANGLES)) -> list[float]:
+    """The learning yaws (degrees) of the simulator's bench: ``learn_views`` evenly
+    spaced over the turn (18: the COIL protocol's 0°, 20°, …, 340°)."""
+    if learn_views < SIM_SESSIONS or learn_views % SIM_SESSIONS:
+        raise ParameterError(f"learn_views must be a positive multiple of {SIM_SESSIONS} "
+                             f"(one share per tutor session), got {learn_views}")
+    return [round(360.0 * i / learn_views, 3) for i in range(learn_views)]
+
+
 def sim_bench_scenes(photos, n_objects: int = 20, n_pool: int = 20, seed: int = 0,
-                     n_negatives: int = 100, progress: bool = True) -> tuple:
+                     n_negatives: int = 100, progress: bool = True,
+                     learn_views: int = len(LEARN_ANGLES)) -> tuple:
     """The simulator's version of :func:`bench_scenes`: the same protocol, in the room of
     :class:`curiosa.robot.SimulatedWorld`.
 
@@ -755,8 +774,10 @@ def sim_bench_scenes(photos, n_objects: int = 20, n_pool: int = 20, seed: int = 
     An arrangement is a room of its split, a light (direction and strength), a place on the
     table, a viewpoint (26–42 cm away, 18–34 cm above the table, within ±40° of the
     front) and 1–2 pool objects beside the target; the target stands at the yaws of the
-    COIL protocol (learning 0°, 20°, …; test 10°, 50°, …). A learned object is shown in
-    sessions of ``SIM_SESSION`` consecutive views, as a tutor turns it in front of the
+    COIL protocol (learning 0°, 20°, …; test 10°, 50°, …), or ``learn_views`` learning
+    yaws evenly over the turn (:func:`sim_learn_angles`; the thesis learned each object
+    from 100–600 frames). A learned object is shown in ``SIM_SESSIONS`` sessions of
+    consecutive views (each a third of the turn), as a tutor turns it in front of the
     robot: one arrangement per session, the head moving a little between views. Every
     test frame has its own arrangement. Negatives show 1–3 pool objects.
 
@@ -777,7 +798,9 @@ def sim_bench_scenes(photos, n_objects: int = 20, n_pool: int = 20, seed: int = 
     rooms_test = _sim_rooms(walls[len(walls) // 2 :], SIM_ROOMS, rng)
     learned = list(range(n_objects))
     pool = list(range(n_objects, n_all))
-    jobs = [(o, a, rooms_learn, True) for o in learned for a in LEARN_ANGLES]
+    angles = sim_learn_angles(learn_views)
+    per_session = learn_views // SIM_SESSIONS
+    jobs = [(o, a, rooms_learn, True) for o in learned for a in angles]
     jobs += [(o, a, rooms_test, False) for o in learned for a in TEST_ANGLES]
     jobs += [(None, 0, rooms_test, False)] * n_negatives
     it = jobs
@@ -789,7 +812,7 @@ def sim_bench_scenes(photos, n_objects: int = 20, n_pool: int = 20, seed: int = 
     with SimulatedWorld(seed=seed) as world:
         session, shown = None, 0
         for o, a, w, is_learn in it:
-            if is_learn and shown % SIM_SESSION == 0:
+            if is_learn and shown % per_session == 0:
                 session = _sim_setup(o, pool, w, rng)
             shown = shown + 1 if is_learn else 0
             s = _sim_scene(world, catalogue, o, math.radians(a), pool, w, rng,
@@ -805,7 +828,9 @@ def run_objects_bench(coil, backgrounds, n_objects: int = 20, n_scale: int = 50,
                       out="bench/results", min_members: int = 5, n_negatives: int = 100,
                       methods=("sift", "lite", "orb"), progress: bool = True,
                       world: str = "coil", cascades: bool = False,
-                      cascade_params: dict | None = None) -> dict:
+                      cascade_params: dict | None = None, cascade_groups: str = "all",
+                      workers: int | None = 0, scheduler: str | None = None,
+                      learn_views: int = len(LEARN_ANGLES)) -> dict:
     """Run the whole benchmark; write ``objects.md``, ``objects.json`` and
     ``objects_gallery.png`` to ``out`` (``objects-sim.*`` for ``world="sim"``); return
     the results (with a ``summary`` line).
@@ -813,18 +838,31 @@ def run_objects_bench(coil, backgrounds, n_objects: int = 20, n_scale: int = 50,
     ``world="coil"`` composites COIL-100 views onto the ``backgrounds`` photographs
     (:func:`bench_scenes`); ``world="sim"`` renders the simulator's room
     (:func:`sim_bench_scenes`; the photographs texture the objects and the walls, and
-    the 50-object frame-budget test, a COIL one, is not run).
+    the 50-object frame-budget test, a COIL one, is not run). ``learn_views``: learning
+    frames per object in the simulator (18, the COIL protocol's, by default).
 
-    ``cascades``: also train a Viola–Jones cascade for every learned object of the full
-    pipeline that has a detector group (:func:`_group_cascades`, :data:`BENCH_CASCADE_PARAMS`,
-    ``cascade_params`` overriding them; about 1.5 minutes each) and measure it alone and
-    together with the first keypoint method.
+    ``cascades``: also train a Viola–Jones cascade for every detector group of the full
+    pipeline (``cascade_groups="all"``, as the learning loop does) or for each learned
+    object's largest group (``"largest"``) (:func:`_group_cascades`,
+    :data:`BENCH_CASCADE_PARAMS`, ``cascade_params`` overriding them; about 1.5 minutes
+    each on one core, trained on ``workers`` local dask processes, 0 for this process, or
+    on the cluster at ``scheduler``) and measure them alone and together with the first
+    keypoint method.
     """
     if world not in ("coil", "sim"):
         raise ParameterError(f"world must be 'coil' or 'sim', got {world!r}")
+    if world == "coil" and learn_views != len(LEARN_ANGLES):
+        raise ParameterError(f"learn_views applies to world='sim'; the COIL composites learn "
+                             f"from {len(LEARN_ANGLES)} views per object")
+    learn_angles = sim_learn_angles(learn_views) if world == "sim" else LEARN_ANGLES
     cp = {**BENCH_CASCADE_PARAMS, **(cascade_params or {})} if cascades else None
     if cp is not None:  # named now, not after the pipeline's minutes of work
         check_cascade_params(cp)
+        if cascade_groups not in CASCADE_GROUPS:
+            raise ParameterError(f"cascade_groups must be one of {CASCADE_GROUPS}, got "
+                                 f"{cascade_groups!r}")
+        if workers is not None and workers < 0:
+            raise ParameterError(f"workers must be >= 0, got {workers}")
     t_start = time.perf_counter()
     cv2.setRNGSeed(seed)  # RANSAC; FLANN's randomised trees
     if world == "coil":
@@ -833,10 +871,10 @@ def run_objects_bench(coil, backgrounds, n_objects: int = 20, n_scale: int = 50,
     else:
         photos = [str(b[0]) for root in backgrounds for b in list_backgrounds(root)]
         views, learned, pool, learn_scenes, tests, bg_test = sim_bench_scenes(
-            photos, n_objects, n_objects, seed, n_negatives, progress)
+            photos, n_objects, n_objects, seed, n_negatives, progress, learn_views)
     results: dict = {
         "protocol": {
-            "seed": seed, "learned_objects": learned, "learn_views": LEARN_ANGLES,
+            "seed": seed, "learned_objects": learned, "learn_views": learn_angles,
             "test_views": TEST_ANGLES, "learning_scenes": len(learn_scenes),
             "test_scenes": len(tests), "negative_scenes": n_negatives,
             "config": config, "p": p, "min_members": min_members,
@@ -846,9 +884,10 @@ def run_objects_bench(coil, backgrounds, n_objects: int = 20, n_scale: int = 50,
     }
     if cp is not None:
         results["protocol"]["cascade_params"] = cp
+        results["protocol"]["cascade_groups"] = cascade_groups
     full, grouper, labels, dets, cascade_shown = _run_pipeline(
         "full", learn_scenes, tests, learned, views, config, p, min_members, methods,
-        progress, cp)
+        progress, cp, dict(groups=cascade_groups, workers=workers, scheduler=scheduler))
     results["full"] = full
     oracle, ogrouper, olabels, odets, _ = _run_pipeline("oracle", learn_scenes, tests, learned,
                                                      views, config, p, min_members, methods,
@@ -873,7 +912,8 @@ def run_objects_bench(coil, backgrounds, n_objects: int = 20, n_scale: int = 50,
         # without cascades; this one shows what the cascades find
         _gallery(out / f"{stem}_gallery.png", grouper, labels, None, tests,
                  title=f"full pipeline: largest groups (top), cascade detections "
-                 f"({CASCADE_NEIGHBOURS[0]} neighbours) on held-out views (bottom)",
+                 f"(the loop's rule, {CASCADE_NEIGHBOURS[0]} neighbours) on held-out views "
+                 "(bottom)",
                  shown=cascade_shown)
     else:
         _gallery(out / f"{stem}_gallery.png", g_src[0], g_src[1], g_src[2][methods[0]],
@@ -911,7 +951,8 @@ def _markdown(r: dict, methods) -> str:
         "docstring.",
         "",
         f"- seed {pr['seed']}, {len(pr['learned_objects'])} learned objects "
-        f"({pr['learning_scenes']} learning scenes, views every 20°), {pr['test_scenes']} test "
+        f"({pr['learning_scenes']} learning scenes, views every "
+        f"{360 / len(pr['learn_views']):.3g}°), {pr['test_scenes']} test "
         f"scenes (held-out views 10°+40°k, other "
         f"{'wall photographs' if sim else 'backgrounds'}; {pr['negative_scenes']} without "
         f"any learned object); perception config `{pr['config']}`, p = {pr['p']}; a detector "
@@ -998,10 +1039,9 @@ def _cascade_rows(f: dict, o: dict) -> list[str]:
         od = o.get("cascades", {}).get(name, {})
         k, _, variant = name.split("cascade-", 1)[1].partition("-")
         at = f"{k} neighbours" + {
-            "": "",
-            "sized": f", learned size within {CASCADE_SIZE_RANGE}×",
-            "by-neighbours": ", a shared place to the most windows (not the colour)",
-            "colour": f", colour distance ≤ {CASCADE_COLOUR_MAX}",
+            "": f", the loop's rule: colour distance ≤ {CASCADE_COLOUR_MAX}",
+            "no-filter": ", without the colour filter",
+            "by-neighbours": ", no colour filter, a shared place to the most windows",
         }[variant]
         what = (f"Viola–Jones cascade, {at}" if name.startswith("cascade")
                 else f"{name.split('+')[0]} or cascade ({at})")
@@ -1013,19 +1053,29 @@ def _cascade_rows(f: dict, o: dict) -> list[str]:
         rows.append(f"| {what}: false positives (% of image x object pairs) | 0.5 | "
                     f"{fd['false_positive_pct']} | {od.get('false_positive_pct', '–')} |")
         if name.startswith("cascade") and k == str(CASCADE_NEIGHBOURS[0]) and not variant:
-            rows.append(f"| cascades: training s (all groups) / ms per frame (all cascades) | "
-                        f"– | {fd['training_s_total']} / {fd['ms_per_frame_mean']} | "
-                        f"{od.get('training_s_total', '–')} / {od.get('ms_per_frame_mean', '–')} |")
+            rows.append(f"| cascades ({fd.get('cascade_groups', 'largest')} groups: "
+                        f"{len(fd['training'])}): training s, sum over cascades / ms per "
+                        f"frame (all cascades) | – | {fd.get('training_s_sum', '–')} / "
+                        f"{fd['ms_per_frame_mean']} | "
+                        f"{od.get('training_s_sum', '–')} / {od.get('ms_per_frame_mean', '–')} |")
     return rows
 
 
 def _markdown_tail(r: dict, methods, sim: bool) -> list[str]:
     f = r["full"]
     stem = "objects-sim" if sim else "objects"
+    pr = r["protocol"]
+    extra = f" --seed {pr['seed']}" if pr["seed"] else ""
+    if len(pr["learn_views"]) != len(LEARN_ANGLES):
+        extra += f" --learn-views {len(pr['learn_views'])}"
+    if "cascades" in f:
+        extra += " --group-cascades"
+        if pr.get("cascade_groups", "largest") != "all":
+            extra += f" --cascade-groups {pr.get('cascade_groups', 'largest')}"
     return ["", "Per-object hits (full pipeline, first method): "
             + ", ".join(f"{k}: {v}" for k, v in
                         f["detectors"][methods[0]]["per_object_hits"].items()),
             "", f"Gallery ({r.get('gallery', '')}): ", "",
             f"![gallery]({stem}_gallery.png)", "",
-            "Re-run: `curiosa bench objects" + (" --world sim" if sim else "")
+            "Re-run: `curiosa bench objects" + (" --world sim" if sim else "") + extra
             + "` (add `--quick` for a 5-object check).", ""]

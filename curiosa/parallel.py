@@ -67,6 +67,7 @@ def parallel_map(
     client: Any = None,
     desc: str = "working",
     progress: bool = True,
+    scatter: bool = False,
 ) -> list[R]:
     """``[fn(x) for x in items]``, computed on a dask cluster, results in input order.
 
@@ -87,10 +88,14 @@ def parallel_map(
         Label of the progress bar.
     progress : bool
         Show a tqdm progress bar.
+    scatter : bool
+        Send the items to the workers first (``Client.scatter``), for large items
+        (arrays) that should not travel inside the task graph.
     """
     if client is None and not (scheduler is None and workers == 0):
         with dask_client(workers, scheduler) as own:
-            return parallel_map(fn, items, client=own, desc=desc, progress=progress)
+            return parallel_map(fn, items, client=own, desc=desc, progress=progress,
+                                scatter=scatter)
     from tqdm import tqdm
 
     bar = tqdm(total=len(items), desc=desc, unit="item", disable=not progress)
@@ -103,7 +108,8 @@ def parallel_map(
             return out
         from distributed import as_completed
 
-        futures = client.map(fn, list(items), pure=False)
+        args = client.scatter(list(items)) if scatter else list(items)
+        futures = client.map(fn, args, pure=False)
         index = {f.key: i for i, f in enumerate(futures)}
         results: list[Any] = [None] * len(items)
         for fut in as_completed(futures):

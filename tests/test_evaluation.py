@@ -203,3 +203,13 @@ def test_update_merges_rows_and_keeps_the_others(tmp_path):
     assert "Runs: " in (out / "results.md").read_text()
     with pytest.raises(ParameterError, match="different images"):
         evaluate(MINI, "curiosa", update=True, **dict(kw, limit=2))
+
+
+def test_parallel_map_scatters_large_items_and_keeps_their_order():
+    from curiosa.parallel import dask_client, parallel_map
+
+    rng = np.random.default_rng(0)
+    items = [rng.random((300, 400)) for _ in range(5)]  # 1 MB each: scattered, not in the graph
+    with dask_client(1) as client:
+        got = parallel_map(np.sum, items, client=client, scatter=True, progress=False)
+    assert got == [float(np.sum(a)) for a in items]

@@ -194,8 +194,8 @@ def test_sim_bench_end_to_end(tmp_path):
     assert "--world sim" in (tmp_path / "objects-sim.md").read_text()
     # the cascades of the learned objects: alone, and with SIFT (which can only add hits)
     cas = full["cascades"]
-    assert {"cascade-3", "cascade-12", "sift+cascade-3", "cascade-3-sized",
-            "cascade-3-by-neighbours", "cascade-3-colour"} <= set(cas)
+    assert {"cascade-3", "cascade-12", "sift+cascade-3", "cascade-3-no-filter",
+            "cascade-3-by-neighbours"} <= set(cas)
     trained = cas["cascade-3"]["training"]
     assert trained and all(1 <= t["stages"] <= 3 for t in trained.values())
     n_hits = lambda d: sum(int(v.split("/")[0]) for v in d["per_object_hits"].values())  # noqa: E731
@@ -208,6 +208,31 @@ def test_sim_bench_end_to_end(tmp_path):
     with pytest.raises(ParameterError, match="cascade_params"):  # before any rendering
         run_objects_bench(coil=None, backgrounds=[], world="sim", out=tmp_path, cascades=True,
                           cascade_params={"n_stagez": 3})
+    with pytest.raises(ParameterError, match="cascade_groups"):
+        run_objects_bench(coil=None, backgrounds=[], world="sim", out=tmp_path, cascades=True,
+                          cascade_groups="biggest")
+
+
+def test_sim_bench_learns_from_more_views_per_object():
+    """`bench objects --world sim --learn-views N`: N learning frames per object, evenly over
+    the turn, in three tutor sessions; the default is the COIL protocol's 18."""
+    from curiosa.objects_bench import LEARN_ANGLES, sim_bench_scenes, sim_learn_angles
+
+    assert sim_learn_angles() == LEARN_ANGLES
+    assert sim_learn_angles(36)[:3] == [0.0, 10.0, 20.0]
+    photos = sorted((FIXTURES / "saliency_mini" / "images").glob("*.jpg"))
+    _, learned, _, learn, tests, _ = sim_bench_scenes(photos, n_objects=1, n_pool=1,
+                                                      n_negatives=0, progress=False,
+                                                      learn_views=6)
+    assert learned == [1] and len(learn) == 6 and len(tests) == 9
+    assert all(s.objects[0].label == 1 for s, _ in learn)
+    for bad in (0, 10):
+        with pytest.raises(ParameterError, match="learn_views"):
+            sim_learn_angles(bad)
+    from curiosa.objects_bench import run_objects_bench
+
+    with pytest.raises(ParameterError, match="learn_views"):
+        run_objects_bench(coil=None, backgrounds=[], world="coil", learn_views=36)
 
 
 def test_learn_objects_in_the_simulator(tmp_path):

@@ -248,10 +248,23 @@ def bench_objects_command(
     ] = "",
     group_cascades: Annotated[
         bool,
-        typer.Option(help="Also train a Viola-Jones cascade for every learned object the "
-                     "full pipeline has a detector group for (about 1.5 minutes each) and "
-                     "measure it on the same test frames, alone and together with SIFT."),
+        typer.Option(help="Also train a Viola-Jones cascade for the full pipeline's "
+                     "detector groups (about 1.5 minutes each on one core) and measure "
+                     "them on the same test frames, alone and together with SIFT."),
     ] = False,
+    learn_views: Annotated[int, typer.Option(
+        help="With --world sim: learning frames per object, evenly over the turn, in three "
+        "tutor sessions (18 as in the COIL protocol; the thesis used 100-600).")] = 18,
+    cascade_groups: Annotated[
+        str,
+        typer.Option(help="With --group-cascades: 'all' detector groups, as the learning "
+                     "loop trains them, or each learned object's 'largest' group."),
+    ] = "all",
+    workers: Annotated[int | None, typer.Option(
+        help="Local dask worker processes that train the cascades (default: one per "
+        "core; 0: in this process).")] = None,
+    scheduler: Annotated[str | None, typer.Option(
+        help="Address of a dask scheduler to train the cascades on instead.")] = None,
 ) -> None:
     """Object learning on COIL-100 views composited onto cluttered photographs, or
     (--world sim) on the simulator's table scenes.
@@ -271,12 +284,15 @@ def bench_objects_command(
         raise ParameterError(
             f"--cascade takes COIL object ids like 26,45, got {cascade!r}"
         ) from None
+    if workers is not None and scheduler:
+        raise ParameterError("give either --workers or --scheduler, not both")
     if quick:  # a check run must not overwrite the real figures
         out = out / "objects-quick"
     res = run_objects_bench(coil=coil, backgrounds=backgrounds, n_objects=5 if quick else
                             objects, n_scale=10 if quick else scale_objects, seed=seed,
                             config=config, p=p, out=out, progress=True, world=world,
-                            cascades=group_cascades)
+                            cascades=group_cascades, cascade_groups=cascade_groups,
+                            workers=workers, scheduler=scheduler, learn_views=learn_views)
     typer.echo(res["summary"])
     if cascade_ids:
         from ..detectors.cascade import run_cascade_benchmark
