@@ -11,7 +11,9 @@ Protocol (deterministic for a given seed; all choices written here)
   two distractor COIL objects (random views) pasted the same way. Target long side
   80–120 px, distractors 50–90 px.
 * **Learning sequence.** Object after object (as a tutor would show them), views at
-  0°, 20°, …, 340° (18 scenes per object) on learning backgrounds.
+  0°, 20°, …, 340° (18 scenes per object) on learning backgrounds; or, with
+  ``learn_views`` a multiple of 27, the 27 views that are not test views, shown in
+  ``learn_views // 27`` turns, every frame a new scene (:func:`coil_learn_angles`).
 * **Test set.** Held-out views 10°, 50°, …, 330° (9 per object, never seen in learning)
   on test backgrounds with distractors from the pool; plus ``n_negatives`` scenes with
   distractors only.
@@ -106,6 +108,27 @@ from .scenes import (
 
 LEARN_ANGLES = list(range(0, 360, 20))
 TEST_ANGLES = list(range(10, 360, 40))
+# COIL-100 has a view every 10°: the 27 that are not test views, for longer learning
+COIL_FREE_ANGLES = [a for a in range(0, 360, 10) if a not in TEST_ANGLES]
+
+
+def coil_learn_angles(learn_views: int = len(LEARN_ANGLES)) -> list[int]:
+    """The learning views (degrees, in showing order) of the COIL composites for
+    ``learn_views`` frames per object.
+
+    18 (the default): 0°, 20°, …, 340°. A multiple of 27: the 27 views that are not test
+    views (0°, 20°, 30°, 40°, 60°, …), in ``learn_views // 27`` turns, each frame on a
+    background of its own, as a tutor showing an object again and again (COIL has no
+    views between its 10° steps, so more frames repeat views in new scenes).
+    """
+    if learn_views == len(LEARN_ANGLES):
+        return list(LEARN_ANGLES)
+    n = len(COIL_FREE_ANGLES)
+    if learn_views < n or learn_views % n:
+        raise ParameterError(f"learn_views for the COIL composites must be {len(LEARN_ANGLES)} "
+                             f"or a positive multiple of {n} (the views that are not test "
+                             f"views), got {learn_views}")
+    return COIL_FREE_ANGLES * (learn_views // n)
 
 
 class _Views:
@@ -612,8 +635,9 @@ def _gallery(path: Path, grouper, labels, det_pair, tests, n_groups=8, per_group
 
 
 def bench_scenes(coil, backgrounds, n_objects: int = 20, seed: int = 0,
-                 n_negatives: int = 100) -> tuple:
-    """The scenes of the benchmark (see the module docstring), the same for a seed.
+                 n_negatives: int = 100, learn_views: int = len(LEARN_ANGLES)) -> tuple:
+    """The scenes of the benchmark (see the module docstring), the same for a seed;
+    ``learn_views`` learning scenes per object (:func:`coil_learn_angles`).
 
     Returns
     -------
@@ -626,6 +650,7 @@ def bench_scenes(coil, backgrounds, n_objects: int = 20, seed: int = 0,
     bg_test : list
         The test backgrounds.
     """
+    angles = coil_learn_angles(learn_views)
     rng = np.random.default_rng(seed)
     views = _Views(coil)
     bgs = []
@@ -639,7 +664,7 @@ def bench_scenes(coil, backgrounds, n_objects: int = 20, seed: int = 0,
     pool = [int(v) for v in all_objs[n_objects:]]
     learn_scenes, tests = [], []
     for o in learned:
-        for a in LEARN_ANGLES:
+        for a in angles:
             learn_scenes.append((_scene(views, bg_learn[int(rng.integers(len(bg_learn)))], o,
                                         a, pool, rng), o))
     for o in learned:
@@ -839,7 +864,7 @@ def run_objects_bench(coil, backgrounds, n_objects: int = 20, n_scale: int = 50,
     (:func:`bench_scenes`); ``world="sim"`` renders the simulator's room
     (:func:`sim_bench_scenes`; the photographs texture the objects and the walls, and
     the 50-object frame-budget test, a COIL one, is not run). ``learn_views``: learning
-    frames per object in the simulator (18, the COIL protocol's, by default).
+    frames per object (18 by default; :func:`sim_learn_angles`, :func:`coil_learn_angles`).
 
     ``cascades``: also train a Viola–Jones cascade for every detector group of the full
     pipeline (``cascade_groups="all"``, as the learning loop does) or for each learned
@@ -851,10 +876,7 @@ def run_objects_bench(coil, backgrounds, n_objects: int = 20, n_scale: int = 50,
     """
     if world not in ("coil", "sim"):
         raise ParameterError(f"world must be 'coil' or 'sim', got {world!r}")
-    if world == "coil" and learn_views != len(LEARN_ANGLES):
-        raise ParameterError(f"learn_views applies to world='sim'; the COIL composites learn "
-                             f"from {len(LEARN_ANGLES)} views per object")
-    learn_angles = sim_learn_angles(learn_views) if world == "sim" else LEARN_ANGLES
+    learn_angles = (sim_learn_angles if world == "sim" else coil_learn_angles)(learn_views)
     cp = {**BENCH_CASCADE_PARAMS, **(cascade_params or {})} if cascades else None
     if cp is not None:  # named now, not after the pipeline's minutes of work
         check_cascade_params(cp)
@@ -867,7 +889,7 @@ def run_objects_bench(coil, backgrounds, n_objects: int = 20, n_scale: int = 50,
     cv2.setRNGSeed(seed)  # RANSAC; FLANN's randomised trees
     if world == "coil":
         views, learned, pool, learn_scenes, tests, bg_test = bench_scenes(
-            coil, backgrounds, n_objects, seed, n_negatives)
+            coil, backgrounds, n_objects, seed, n_negatives, learn_views)
     else:
         photos = [str(b[0]) for root in backgrounds for b in list_backgrounds(root)]
         views, learned, pool, learn_scenes, tests, bg_test = sim_bench_scenes(
@@ -951,8 +973,8 @@ def _markdown(r: dict, methods) -> str:
         "docstring.",
         "",
         f"- seed {pr['seed']}, {len(pr['learned_objects'])} learned objects "
-        f"({pr['learning_scenes']} learning scenes, views every "
-        f"{360 / len(pr['learn_views']):.3g}°), {pr['test_scenes']} test "
+        f"({pr['learning_scenes']} learning scenes: {len(pr['learn_views'])} per object, "
+        f"{len(set(pr['learn_views']))} distinct views), {pr['test_scenes']} test "
         f"scenes (held-out views 10°+40°k, other "
         f"{'wall photographs' if sim else 'backgrounds'}; {pr['negative_scenes']} without "
         f"any learned object); perception config `{pr['config']}`, p = {pr['p']}; a detector "
@@ -1068,6 +1090,10 @@ def _markdown_tail(r: dict, methods, sim: bool) -> list[str]:
     extra = f" --seed {pr['seed']}" if pr["seed"] else ""
     if len(pr["learn_views"]) != len(LEARN_ANGLES):
         extra += f" --learn-views {len(pr['learn_views'])}"
+    if not sim and "frame_budget" not in r:
+        extra += " --scale-objects 0"
+    if pr.get("config", "robot-mbd") != "robot-mbd":
+        extra += f" --config {pr['config']}"
     if "cascades" in f:
         extra += " --group-cascades"
         if pr.get("cascade_groups", "largest") != "all":

@@ -235,6 +235,42 @@ def test_sim_bench_learns_from_more_views_per_object():
         run_objects_bench(coil=None, backgrounds=[], world="coil", learn_views=36)
 
 
+def test_coil_bench_learns_from_more_frames_per_object(tmp_path):
+    """`bench objects --learn-views 54` on the composites: the 27 views that are not test
+    views, twice, each frame a scene of its own; 18 keeps the old protocol."""
+    from curiosa.objects_bench import (
+        LEARN_ANGLES,
+        TEST_ANGLES,
+        bench_scenes,
+        coil_learn_angles,
+    )
+
+    assert coil_learn_angles() == LEARN_ANGLES
+    free = coil_learn_angles(27)
+    assert len(set(free)) == 27 and not set(free) & set(TEST_ANGLES)
+    assert coil_learn_angles(54) == free * 2
+    for bad in (0, 36, 30):
+        with pytest.raises(ParameterError, match="learn_views"):
+            coil_learn_angles(bad)
+    # a COIL-100 folder of 100 objects x 36 views, every one a real view of the fixtures
+    src = sorted((FIXTURES / "coil").glob("obj*__0.png"))
+    coil = tmp_path / "coil"
+    coil.mkdir()
+    for o in range(1, 101):
+        for a in range(0, 360, 10):
+            (coil / f"obj{o}__{a}.png").symlink_to(src[(o + a // 10) % len(src)])
+    kw = dict(n_objects=2, seed=3, n_negatives=2)
+    bgs = [FIXTURES / "saliency_mini"]
+    _, learned, _, learn, tests, _ = bench_scenes(coil, bgs, learn_views=54, **kw)
+    assert len(learn) == 2 * 54 and len(tests) == 2 * len(TEST_ANGLES) + 2
+    assert [o for _, o in learn] == [learned[0]] * 54 + [learned[1]] * 54
+    # repeated views are new scenes: another background or place for the second turn
+    first, again = learn[0][0], learn[27][0]
+    assert not np.array_equal(first.image, again.image)
+    _, learned18, _, learn18, _, _ = bench_scenes(coil, bgs, **kw)
+    assert learned18 == learned and len(learn18) == 2 * 18
+
+
 def test_learn_objects_in_the_simulator(tmp_path):
     """`learn-objects --sim`: a tutor shows two objects to the simulated robot; the loop
     learns them into the memory, and a second run continues where the first stopped."""

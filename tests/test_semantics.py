@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from semantics_support import PROTOS, make_object, make_world
 
-from curiosa.errors import CuriosaError
+from curiosa.errors import CuriosaError, ParameterError
 from curiosa.semantics import (
     Belief,
     BeliefProblem,
@@ -438,7 +438,7 @@ def test_a_word_never_said_rightly_is_mute():
 
 def test_mute_words_leave_an_unsupported_word_without_meaning():
     world = _black_print_world()
-    wl = _learner(world, seed=0, support=1, useful=0.5).fit()
+    wl = _learner(world, seed=0, support=1, useful=0.5, set_aside=0).fit()
     # off in both configs (measured no better on COIL-100)
     for config in ("default", "thesis"):
         p = WordLearner(config)._resolved()
@@ -456,3 +456,41 @@ def test_mute_words_leave_an_unsupported_word_without_meaning():
     assert not again.classifier_.present_[wl.words_.index("black")]
     x, w = make_object(rng, ["yellow"], impertinent=0)
     assert again.describe(x, w) == wl.describe(x, w)
+
+
+def test_a_rare_word_that_looks_like_another_is_set_aside():
+    """obj79's "black": heard once, its meaning made of yellow, so it is set aside (the
+    default config), never said, asked about, and kept in the observations; a rare word
+    with a colour of its own is kept; the thesis config never sets aside."""
+    world = _black_print_world()
+    off = _learner(world, seed=0, set_aside=0).fit()
+    assert off.set_aside_ == {} and "black" in off.words_
+    wl = _learner(world, seed=0).fit()
+    assert WordLearner("default")._resolved()["set_aside"] == 2
+    assert WordLearner("thesis")._resolved()["set_aside"] == 0
+    assert wl.set_aside_ == {"black": "yellow"}
+    assert "black" not in wl.words_ and "black" in wl.heard_
+    assert any(o.utterances == ("black", "yellow") for o in wl.observations_)
+    rng = np.random.default_rng(12)
+    for _ in range(3):
+        x, w = make_object(rng, ["yellow"], impertinent=0)
+        assert [t for t, _ in wl.describe(x, w)] == ["yellow"]
+    q = [q for q in wl.questions() if q.kind == "set_aside"]
+    assert len(q) == 1 and q[0].words == ("black", "yellow") and "black" in q[0].text
+    with pytest.raises(WordError, match="black.*yellow"):
+        wl.meaning("black")
+    # saved and restored; the tutor may still use the word in a correction
+    again = WordLearner.from_bytes(wl.to_bytes())
+    assert again.set_aside_ == wl.set_aside_
+    x, w = make_object(rng, ["yellow"], impertinent=0)
+    assert again.describe(x, w) == wl.describe(x, w)
+    again.correct(x, ["black", "yellow"], w, refit=False)
+    assert again.observations_[-1].utterances == ("black", "yellow")
+    # a rare word with a meaning of its own stays: "blue" once, beside white
+    x, w = make_object(np.random.default_rng(5), ["blue", "white"], impertinent=0)
+    kept = _learner(world + [(x, w, ("blue", "white"))], seed=0).fit()
+    assert "blue" in kept.words_ and "blue" not in kept.set_aside_
+    with pytest.raises(ParameterError, match="set_aside"):
+        WordLearner(set_aside=-1).observe([[1.0, 2.0, 3.0]], ["red"]).fit()
+    with pytest.raises(ParameterError, match="aside_overlap"):
+        WordLearner(aside_overlap=0).observe([[1.0, 2.0, 3.0]], ["red"]).fit()

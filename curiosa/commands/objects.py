@@ -253,8 +253,10 @@ def bench_objects_command(
                      "them on the same test frames, alone and together with SIFT."),
     ] = False,
     learn_views: Annotated[int, typer.Option(
-        help="With --world sim: learning frames per object, evenly over the turn, in three "
-        "tutor sessions (18 as in the COIL protocol; the thesis used 100-600).")] = 18,
+        help="Learning frames per object (the thesis used 100-600). With --world sim: "
+        "evenly over the turn, in three tutor sessions (a multiple of 3). COIL: 18 "
+        "(0, 20, ..., 340 degrees) or a multiple of 27 (the views that are not test "
+        "views, turn after turn, each frame a new scene).")] = 18,
     cascade_groups: Annotated[
         str,
         typer.Option(help="With --group-cascades: 'all' detector groups, as the learning "

@@ -181,6 +181,8 @@ def run(
             "default + mute words (support = 1, useful = 0.5)": dict(**MUTE),
             "default + mute words by support only (support = 1)": dict(support=1),
             "default + mute words by useful area only (useful = 0.5)": dict(useful=0.5),
+            "default without setting rare look-alike words aside (set_aside = 0)": dict(
+                set_aside=0),
         }
         sco = _colour_variants(
             {name: (data, kw) for name, kw in scoring.items()},
@@ -189,7 +191,8 @@ def run(
         if not quick:
             for s in (1, 2):
                 for name, kw in (("thesis fitness", dict(score="train", log_margin=False)),
-                                 ("default", dict())):
+                                 ("default", dict()),
+                                 ("default, set_aside = 0", dict(set_aside=0))):
                     r = cross_validate(lambda kw=kw, s=s: WordLearner(seed=s, **kw), data,
                                        "colour", folds, repeats)
                     sco[f"{name}, GA seed {s}"] = {"exact": r["exact"],
@@ -199,6 +202,7 @@ def run(
         curves = {}
         for name, mk in {
             "learner (default)": _learner("default"),
+            "learner (default, set_aside = 0)": _learner("default", set_aside=0),
             "nearest centroid": lambda seed=0: CentroidBaseline(),
         }.items():
             curves[name] = learning_curve(mk, data, exposures, runs)
@@ -374,7 +378,11 @@ def markdown(res: dict) -> str:
               "it, names nothing: its features go to the next most probable word (a "
               "\"black\" learned from the yellow of obj79 no longer steals the yellow of "
               "new objects; a \"gray\" learned from shaded white no longer steals white) "
-              "and the learner asks for more examples instead. Colour words, "
+              "and the learner asks for more examples instead. Set aside (default, "
+              "`set_aside` = 2): a word heard on at most two training observations whose "
+              "meaning lies within a Bhattacharyya distance of 3 of a word heard at least "
+              "twice as often is left out and the search run again without it, so its "
+              "features go to the words that explain them elsewhere. Colour words, "
               "cross-validation, GA seed 0 unless stated:", "", "| scoring | exact |",
               "| --- | --- |"]
         for name, r in res["scoring"].items():

@@ -233,6 +233,8 @@ class Corpus:
     """
 
     def __init__(self, observations: Sequence[Observation], words: Sequence[str] | None = None):
+        """``words``: the vocabulary (default every word heard); words the observations
+        say that are not in it are ignored."""
         if not observations:
             raise ObservationError("no observation to learn from")
         self.observations = list(observations)
@@ -253,7 +255,8 @@ class Corpus:
         self.U = np.zeros((q_n, len(self.words)), dtype=bool)
         for q, o in enumerate(observations):
             for u in o.utterances:
-                self.U[q, index[u]] = True
+                if u in index:  # a word left out of ``words`` (set aside) is not learned
+                    self.U[q, index[u]] = True
         self.allowed = self.U[self.obs]
         self.tagged = self.U.any(axis=1)
         self.starts = np.concatenate(

@@ -24,7 +24,9 @@ Two configurations (spec §11):
   fitness, description by elimination and mute words are available (``reject``,
   ``classifier="kernel"``, ``views="majority"`` / ``"learned"``, ``consistency``,
   ``explain_away``, ``support`` / ``useful``) but measured no better on COIL-100 (see
-  ``bench/results/semantics.md``, ``curiosa bench semantics``).
+  ``bench/results/semantics.md``, ``curiosa bench semantics``). A word heard on at most
+  two observations whose meaning overlaps that of a word heard at least twice as often
+  is set aside and the search run again without it (``set_aside``, ``set_aside_``).
 
 Warm / cool / neutral (issue 5, measured with scratch scripts, 5 x 5-fold CV, not part
 of the bench): a word covering several colour regions is one diagonal Gaussian, and the
@@ -93,6 +95,8 @@ LEARNER_CONFIGS: dict[str, dict] = {
         support=0,
         useful=0.0,
         covariance="diag",
+        set_aside=0,
+        aside_overlap=3.0,
     ),
     "default": dict(
         proximity=20.0,
@@ -113,8 +117,14 @@ LEARNER_CONFIGS: dict[str, dict] = {
         support=0,
         useful=0.0,
         covariance="diag",
+        set_aside=2,
+        aside_overlap=3.0,
     ),
 }
+
+# A rare word is set aside when its meaning overlaps that of a word heard at least this
+# many times as often (``set_aside``): the common word's meaning is the better supported.
+ASIDE_SUPPORT_RATIO = 2.0
 
 
 @dataclass(frozen=True)
@@ -123,10 +133,12 @@ class Question:
 
     Attributes
     ----------
-    kind : {"ambiguous", "uncertain", "unused"}
-        ``ambiguous``: Algorithm 4 could not tell these words apart; ``uncertain``: a
-        feature of a past observation is classified with a low posterior; ``unused``: a
-        word the best belief never says where the tutor did.
+    kind : {"ambiguous", "set_aside", "uncertain", "unused"}
+        ``ambiguous``: Algorithm 4 could not tell these words apart; ``set_aside``: a
+        rare word whose meaning looked like another word's (``words`` = the two); the
+        learner waits for more examples (``WordLearner(set_aside=...)``);
+        ``uncertain``: a feature of a past observation is classified with a low
+        posterior; ``unused``: a word the best belief never says where the tutor did.
     words : tuple of str
     text : str
         The sentence to say.
@@ -227,6 +239,20 @@ class WordLearner:
         against 64.7 / 58.4 / 61.1 / 61.6 / 61.1 % (61.4) diagonal; but colour words,
         seeds 0-2, 61.6 / 56.3 / 62.1 % against 60.0 / 62.1 / 63.7 %, and a fit about
         2.5 times slower; hence off in both configs.
+    set_aside : int
+        Words heard on at most this many observations whose meaning overlaps that of a
+        word heard at least twice as often (Bhattacharyya distance of their Gaussians
+        below ``aside_overlap``) are *set aside*: the search is run again without them,
+        so their features go to the words that explain them elsewhere, they are never
+        said, and :meth:`questions` asks for more examples (``set_aside_``). 2 in the
+        default config, 0 (off) in the thesis one. Why: "black" and "gray" each tag two
+        COIL objects whose black or grey no segment shows, so they take a piece of the
+        colour said with them (obj79's yellow, obj29's golden metal) and then steal it
+        on new objects. 5 x 5-fold CV on the 38 COIL objects: see
+        ``bench/results/semantics.md``. A rare word with a meaning of its own, far from
+        the others, is kept.
+    aside_overlap : float
+        Bhattacharyya distance under which two words' meanings overlap (3.0).
     uncertain : float
         Posterior below which a feature is "uncertain" (robot-to-human questions, §4.4).
     seed : int
@@ -271,6 +297,8 @@ class WordLearner:
         support: int | None = None,
         useful: float | None = None,
         covariance: str | None = None,
+        set_aside: int | None = None,
+        aside_overlap: float | None = None,
         uncertain: float = 0.6,
         seed: int = 0,
     ) -> None:
@@ -300,6 +328,8 @@ class WordLearner:
         self.support = support
         self.useful = useful
         self.covariance = covariance
+        self.set_aside = set_aside
+        self.aside_overlap = aside_overlap
         self.uncertain = uncertain
         self.seed = seed
         self.observations_: list[Observation] = []
@@ -311,7 +341,8 @@ class WordLearner:
             "mutation_rate", "saturation", "patience", "proximity", "seed_weighted",
             "reject", "min_share", "var_floor", "singletons", "learn_thresholds", "shared_pool",
             "classifier", "bandwidth", "views", "score", "consistency", "explain_away",
-            "log_margin", "support", "useful", "covariance", "uncertain", "seed",
+            "log_margin", "support", "useful", "covariance", "set_aside", "aside_overlap",
+            "uncertain", "seed",
         ]
         return {k: getattr(self, k) for k in keys}
 
@@ -325,6 +356,7 @@ class WordLearner:
             "seed_weighted", "min_share", "var_floor", "singletons", "learn_thresholds",
             "shared_pool", "classifier", "bandwidth", "views", "score",
             "consistency", "explain_away", "log_margin", "support", "useful", "covariance",
+            "set_aside", "aside_overlap",
         ):
             if getattr(self, k) is not None:
                 p[k] = getattr(self, k)
@@ -356,6 +388,11 @@ class WordLearner:
             )
         if p["covariance"] == "full" and p["classifier"] != "gaussian":
             raise ParameterError("covariance='full' needs classifier='gaussian'")
+        sa = p["set_aside"]
+        if isinstance(sa, bool) or not isinstance(sa, (int, np.integer)) or sa < 0:
+            raise ParameterError(f"set_aside must be an integer >= 0, got {sa!r}")
+        if not p["aside_overlap"] > 0:
+            raise ParameterError(f"aside_overlap must be > 0, got {p['aside_overlap']!r}")
         if p["proximity"] is not None and p["proximity"] <= 0:
             raise ParameterError(f"proximity must be > 0 or None, got {p['proximity']!r}")
         return p
@@ -417,7 +454,42 @@ class WordLearner:
         if not self.observations_:
             raise ObservationError("no observation to learn from: call observe() first")
         t0 = time.perf_counter()
-        corpus = Corpus(self.observations_)
+        prev = getattr(self, "assignment_", None)
+        prev_words = getattr(self, "words_", None) if prev is not None else None
+        corpus, problem, best, fitness, res = self._search(p, None, prev, prev_words, callback)
+        aside = self._words_to_set_aside(p, corpus, best) if p["set_aside"] else {}
+        if aside:
+            # search again without them, from the first belief: their features go to
+            # the words that explain them elsewhere ("black" made of obj79's yellow
+            # becomes yellow's), and nothing learned is lost (the observations keep
+            # every word; the next fit decides afresh)
+            vocab = [w for w in corpus.words if w not in aside]
+            corpus, problem, best, fitness, res2 = self._search(
+                p, vocab, best, list(corpus.words), callback)
+            res2.evaluations += res.evaluations
+            res = res2
+        said, fitted = problem.describe_all(best)
+        self.words_ = list(corpus.words)
+        self.set_aside_ = aside
+        self.assignment_ = best
+        self.belief_ = Belief.from_assignment(best, self.words_)
+        self.classifier_ = fitted
+        self.fitness_ = float(fitness)
+        self.history_ = res.history_dicts()
+        self.evaluations_ = int(res.evaluations)
+        self.disambiguated_, self.ambiguous_ = detect_ambiguity(
+            [o.utterances for o in self.observations_], singletons=p["singletons"]
+        )
+        self.train_said_ = said
+        self.n_fit_observations_ = len(self.observations_)
+        self.fit_seconds_ = time.perf_counter() - t0
+        return self
+
+    def _search(self, p: dict, vocab, prev, prev_words, callback):
+        """One GA search over the observations, the vocabulary restricted to ``vocab``
+        (None: every word heard), warm-started from ``prev`` (a belief over
+        ``prev_words``) when given."""
+        corpus = Corpus(self.observations_, vocab)
         clf_kw = dict(reject=p["reject"], min_share=p["min_share"], var_floor=p["var_floor"],
                       learn_thresholds=p["learn_thresholds"], views=p["views"],
                       explain_away=p["explain_away"], log_margin=p["log_margin"])
@@ -431,27 +503,46 @@ class WordLearner:
             useful=float(p["useful"]),
         )
         initial = []
-        prev = getattr(self, "assignment_", None)
-        if prev is not None and getattr(self, "words_", None) is not None:
-            initial.append(self._carry_over(prev, self.words_, corpus, problem))
+        if prev is not None and prev_words is not None:
+            initial.append(self._carry_over(prev, prev_words, corpus, problem))
         rng = np.random.default_rng(self.seed)
         res = evolve(problem, self._ga_config(), seed=rng, initial=initial, callback=callback)
-        best = res.best
-        said, fitted = problem.describe_all(best)
-        self.words_ = list(corpus.words)
-        self.assignment_ = best
-        self.belief_ = Belief.from_assignment(best, self.words_)
-        self.classifier_ = fitted
-        self.fitness_ = float(res.best_fitness)
-        self.history_ = res.history_dicts()
-        self.evaluations_ = int(res.evaluations)
-        self.disambiguated_, self.ambiguous_ = detect_ambiguity(
-            [o.utterances for o in self.observations_], singletons=p["singletons"]
-        )
-        self.train_said_ = said
-        self.n_fit_observations_ = len(self.observations_)
-        self.fit_seconds_ = time.perf_counter() - t0
-        return self
+        return corpus, problem, res.best, res.best_fitness, res
+
+    @staticmethod
+    def _words_to_set_aside(p: dict, corpus: Corpus, best: np.ndarray) -> dict[str, str]:
+        """Words heard on at most ``set_aside`` observations whose meaning (the Gaussian
+        of their interpretation) lies within ``aside_overlap`` (Bhattacharyya distance)
+        of a word heard at least twice as often: {word: the word it overlaps}.
+
+        Why: a word tagged on one or two objects whose colour no segment shows takes a
+        piece of the other colour said with it ("black" = obj79's dark yellow), then
+        steals that colour on every new object; a meaning of its own, far from the
+        others, is kept however rare.
+        """
+        support = corpus.U.sum(axis=0)
+        means, vars_, has = [], [], []
+        for k in range(corpus.n_words):
+            x = corpus.X[best == k]
+            has.append(len(x) > 0)
+            means.append(x.mean(axis=0) if len(x) else np.zeros(corpus.X.shape[1]))
+            vars_.append(np.maximum(x.var(axis=0) if len(x) else 0.0, p["var_floor"]))
+        out: dict[str, str] = {}
+        for k, w in enumerate(corpus.words):
+            if not has[k] or support[k] > p["set_aside"]:
+                continue
+            near = []
+            for j, u in enumerate(corpus.words):
+                if j == k or not has[j] or support[j] < ASIDE_SUPPORT_RATIO * support[k]:
+                    continue
+                v = (vars_[k] + vars_[j]) / 2.0
+                b = 0.125 * np.sum((means[k] - means[j]) ** 2 / v) + 0.5 * np.sum(
+                    np.log(v / np.sqrt(vars_[k] * vars_[j])))
+                if b < p["aside_overlap"]:
+                    near.append((float(b), u))
+            if near:
+                out[w] = min(near)[1]
+        return out
 
     @staticmethod
     def _carry_over(prev, prev_words, corpus: Corpus, problem: BeliefProblem) -> np.ndarray:
@@ -521,6 +612,12 @@ class WordLearner:
         """
         self._check_fitted()
         w = self._known(word)
+        if w in self.set_aside_:
+            raise WordError(f"{w!r} has no meaning yet: it was heard too rarely, and what "
+                            f"was seen with it looks like {self.set_aside_[w]!r} "
+                            "(questions() asks for more examples)")
+        if w not in self.words_:
+            raise WordError(f"{w!r} was heard after the last fit: call fit() to learn it")
         k = self.words_.index(w)
         return {
             "word": w,
@@ -531,7 +628,7 @@ class WordLearner:
 
     def _known(self, word: object) -> str:
         (w,) = check_words([word])
-        known = self.words_ if getattr(self, "words_", None) else self.heard_
+        known = self.heard_
         if w not in known:
             raise WordError(
                 f"unknown word {w!r}: the tutor never said it (known: {', '.join(known)})"
@@ -544,6 +641,9 @@ class WordLearner:
         - words Algorithm 4 cannot disambiguate, grouped with the words they always
           co-occur with: "I cannot tell what is 'round' and what 'rectangular'. Please
           show me other round objects.";
+        - rare words set aside because what was seen with them looks like another word
+          (``set_aside``): "I have not understood what 'black' means: what I saw with it
+          looks 'yellow'. Please show me more black objects.";
         - words the tutor used but the best belief never says (nothing learned for them);
         - past observations whose largest features are classified with a posterior below
           ``uncertain`` ("I am unsure about observation 4: is it 'white' or 'gray'?").
@@ -571,6 +671,12 @@ class WordLearner:
             else:
                 text = f"I am not sure what '{w}' means. Please show me other {w} objects."
             qs.append(Question("ambiguous", tuple(group), text, None, 1.0))
+        for w, like in sorted(self.set_aside_.items()):
+            if w not in done:
+                qs.append(Question(
+                    "set_aside", (w, like),
+                    f"I have not understood what '{w}' means: what I saw with it looks "
+                    f"'{like}'. Please show me more {w} objects.", None, 0.95))
         said_any = self.train_said_.any(axis=0)
         for k, w in enumerate(self.words_):
             if not said_any[k] and w not in done:
@@ -644,6 +750,7 @@ class WordLearner:
         if getattr(self, "classifier_", None) is not None:
             d["state"] = {
                 "words": self.words_,
+                "set_aside": self.set_aside_,
                 "assignment": self.assignment_.tolist(),
                 "classifier": self.classifier_.to_dict(),
                 "fitness": self.fitness_,
@@ -666,6 +773,7 @@ class WordLearner:
         st = d.get("state")
         if st:
             wl.words_ = list(st["words"])
+            wl.set_aside_ = dict(st.get("set_aside", {}))
             wl.assignment_ = np.array(st["assignment"], dtype=np.int64)
             wl.belief_ = Belief.from_assignment(wl.assignment_, wl.words_)
             wl.classifier_ = classifier_from_dict(st["classifier"])
