@@ -521,27 +521,22 @@ class WordLearner:
         others, is kept however rare.
         """
         support = corpus.U.sum(axis=0)
-        means, vars_, has = [], [], []
-        for k in range(corpus.n_words):
-            x = corpus.X[best == k]
-            has.append(len(x) > 0)
-            means.append(x.mean(axis=0) if len(x) else np.zeros(corpus.X.shape[1]))
-            vars_.append(np.maximum(x.var(axis=0) if len(x) else 0.0, p["var_floor"]))
+        # the diagonal Gaussian of each word's interpretation (unweighted, as meaning())
+        g = GaussianWords(var_floor=p["var_floor"]).fit(corpus.X, best, corpus.n_words)
+        m, var, has = g.means_, g.vars_, g.present_
+        v = (var[:, None] + var[None]) / 2.0  # Bhattacharyya distance of every pair
+        dist = 0.125 * np.sum((m[:, None] - m[None]) ** 2 / v, axis=2) + 0.5 * np.sum(
+            np.log(v / np.sqrt(var[:, None] * var[None])), axis=2)
         out: dict[str, str] = {}
         for k, w in enumerate(corpus.words):
             if not has[k] or support[k] > p["set_aside"]:
                 continue
-            near = []
-            for j, u in enumerate(corpus.words):
-                if j == k or not has[j] or support[j] < ASIDE_SUPPORT_RATIO * support[k]:
-                    continue
-                v = (vars_[k] + vars_[j]) / 2.0
-                b = 0.125 * np.sum((means[k] - means[j]) ** 2 / v) + 0.5 * np.sum(
-                    np.log(v / np.sqrt(vars_[k] * vars_[j])))
-                if b < p["aside_overlap"]:
-                    near.append((float(b), u))
-            if near:
-                out[w] = min(near)[1]
+            near = has & (support >= ASIDE_SUPPORT_RATIO * support[k]) & (
+                dist[k] < p["aside_overlap"])
+            near[k] = False
+            if near.any():
+                j = np.flatnonzero(near)
+                out[w] = corpus.words[int(j[np.argmin(dist[k, j])])]
         return out
 
     @staticmethod
