@@ -10,7 +10,7 @@ from .color import to_sirgb
 from .config import CONFIGS, DEFAULT, THESIS, PerceptionConfig
 from .datasets import SaliencyDataset, load_dataset
 from .errors import CuriosaError, DatasetError, ImageError, ParameterError
-from .extraction import Extraction, Fragment, extract, extract_objects
+from .extraction import Extraction, Fragment, extract, extract_objects, extract_objects_scaled
 from .io import load_image
 from .metrics import thesis_prf
 from .saliency import center_surround, global_saliency, saliency_map
@@ -57,6 +57,7 @@ __all__ = [
     "center_surround",
     "extract",
     "extract_objects",
+    "extract_objects_scaled",
     "global_saliency",
     "load_dataset",
     "load_image",

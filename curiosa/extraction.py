@@ -578,3 +578,58 @@ def extract_objects(
     [(121, 81, 79, 79)]
     """
     return extract(image, p, config=config, **params).fragments
+
+
+def extract_objects_scaled(
+    image: np.ndarray,
+    p: float | None = 0.4,
+    *,
+    max_side: int | None = 320,
+    config: str | PerceptionConfig = "default",
+    **params,
+) -> list[Fragment]:
+    """:func:`extract_objects` on a copy of ``image`` shrunk to ``max_side`` pixels on its
+    long side, with the fragments mapped back onto the full-resolution image.
+
+    Saliency, segmentation and the component step are tuned at the thesis's 320 x 240
+    and cost four times as much at 640 x 480, while the keypoint detectors learned from
+    the fragments find more of an object in its full-resolution pixels. This runs the
+    perception at ``max_side`` and cuts the fragments from the camera's frame.
+
+    Parameters
+    ----------
+    image : (H, W, 3) uint8 ndarray
+        RGB frame, any size.
+    p, config, **params
+        As :func:`extract_objects`.
+    max_side : int or None, default 320
+        Long side of the perception's working image; None, or an image no larger, runs
+        :func:`extract_objects` on ``image`` itself.
+
+    Returns
+    -------
+    list of Fragment
+        Masks, boxes and areas in ``image``'s pixels (the mask is the working mask
+        resized bilinearly and cut at one half), ``image`` attached; ``segments`` are
+        labels of the working image's segmentation; most salient first.
+    """
+    img = as_rgb_image(image)
+    h, w = img.shape[:2]
+    if max_side is not None and (isinstance(max_side, bool) or int(max_side) < 2 * MIN_SIDE):
+        raise ParameterError(f"max_side must be an integer >= {2 * MIN_SIDE} or None, "
+                             f"got {max_side!r}")
+    if max_side is None or max(h, w) <= int(max_side):
+        return extract_objects(img, p, config=config, **params)
+    s = int(max_side) / max(h, w)
+    small = cv2.resize(img, (max(1, round(w * s)), max(1, round(h * s))),
+                       interpolation=cv2.INTER_AREA)
+    out = []
+    for f in extract_objects(small, p, config=config, **params):
+        m = cv2.resize(f.mask.astype(np.float32), (w, h), interpolation=cv2.INTER_LINEAR) >= 0.5
+        if not m.any():
+            continue
+        ys, xs = np.nonzero(m)
+        x0, y0 = int(xs.min()), int(ys.min())
+        bbox = (x0, y0, int(xs.max()) - x0 + 1, int(ys.max()) - y0 + 1)
+        out.append(Fragment(m, bbox, int(m.sum()), f.mean_saliency, list(f.segments), img))
+    return out

@@ -370,6 +370,13 @@ class ObjectLearner:
         shape; None (or 1) keeps every window, as the thesis does.
     threads : int, default 2
         Threads of the keypoint matching.
+    perception_side : int or None, default 320
+        Extraction and grouping run on the frame shrunk to this long side (the thesis's
+        320 x 240), the fragments are cut from the full frame and the detectors learn
+        from it and search it (:func:`curiosa.extract_objects_scaled`). On the
+        simulator, SIFT found 72.8 / 45.6 % of the held-out views from 640 x 480 frames,
+        against 57.8 / 30.6 % from 320 x 240 ones (seeds 0 / 1, README). None: everything
+        at the frame's own size.
 
     Attributes
     ----------
@@ -387,11 +394,17 @@ class ObjectLearner:
                  cascade: bool = False, cascade_params: dict | None = None,
                  cascade_neighbours: int = 3,
                  cascade_max_colour: float | None = CASCADE_MAX_COLOUR,
-                 threads: int = 2) -> None:
+                 threads: int = 2, perception_side: int | None = 320) -> None:
         if min_members < 1:
             raise ParameterError(f"min_members must be >= 1, got {min_members!r}")
         if retrain_growth <= 1.0:
             raise ParameterError(f"retrain_growth must be > 1, got {retrain_growth!r}")
+        if perception_side is not None and (
+                isinstance(perception_side, bool)
+                or not isinstance(perception_side, int | np.integer) or perception_side < 16):
+            raise ParameterError(
+                f"perception_side must be an integer >= 16 or None, got {perception_side!r}")
+        self.perception_side = None if perception_side is None else int(perception_side)
         self.memory = memory
         self.min_members = int(min_members)
         self.method = method
@@ -505,13 +518,14 @@ class ObjectLearner:
 
     def step(self, image: np.ndarray, image_id: str, source: str | None = None) -> StepResult:
         """Process one frame (detect, extract, group, learn) as one memory step."""
-        from .extraction import extract_objects
+        from .extraction import extract_objects_scaled
 
         t0 = time.perf_counter()
         dets = self.detector.detect(image) if len(self.detector) else []
         cdets = self.detect_cascades(image)
         t1 = time.perf_counter()
-        frags = extract_objects(image, self.p, config=self.config)
+        frags = extract_objects_scaled(image, self.p, config=self.config,
+                                       max_side=self.perception_side)
         t2 = time.perf_counter()
         new_models: list[ObjectModel] = []
         with self.memory.step(info={"image_id": image_id}):

@@ -17,6 +17,10 @@ Protocol (deterministic for a given seed; all choices written here)
 * **Test set.** Held-out views 10°, 50°, …, 330° (9 per object, never seen in learning)
   on test backgrounds with distractors from the pool; plus ``n_negatives`` scenes with
   distractors only.
+* **Frame size.** 320 x 240. The simulator's camera may be larger (``frame``, 4:3): the
+  perception then works on the frame shrunk to 320 x 240 (``PERCEPTION_SIDE``,
+  :func:`curiosa.extract_objects_scaled`), as the learning loop does, and the fragments,
+  the detectors and the truth masks are in the full frame's pixels.
 
 Measures
 --------
@@ -85,7 +89,7 @@ from threadpoolctl import threadpool_limits  # a dependency of scikit-learn
 
 from .detectors.keypoints import KeypointDetector, draw_detections, train_object
 from .errors import DatasetError, ParameterError
-from .extraction import Fragment, extract_objects
+from .extraction import Fragment, extract_objects_scaled
 from .grouping import FragmentGrouper
 from .learning import (
     CASCADE_GROUP_FRAGMENTS,
@@ -222,7 +226,14 @@ def _train_detectors(grouper, big: dict[int, int], method: str) -> tuple[Keypoin
 
 
 TEXTURED_KEYPOINTS = 50  # mean keypoints per template of a "textured" object
+#: Long side of the frame the loop's perception (extraction, grouping) works at: the
+#: thesis's 320 x 240; larger camera frames are shrunk for it and the fragments cut from
+#: the full frame (``run_objects_bench(frame=...)``).
+PERCEPTION_SIDE = 320
 CPU_REPEATS = 2  # full searches per frame and variant in the frame-budget test (least kept)
+#: Stricter RANSAC inlier counts read off each keypoint run's recorded detections (the
+#: detector's default is DEFAULT_MIN_INLIERS): larger frames hold more chance matches.
+INLIER_SWEEP = (5, 6, 8)
 
 
 def _evaluate(det: KeypointDetector | None, gid_obj: dict[int, int], tests,
@@ -286,6 +297,19 @@ def _evaluate(det: KeypointDetector | None, gid_obj: dict[int, int], tests,
         "ms_per_frame_p95": round(float(np.percentile(ms, 95)), 1) if ms else 0.0,
         "per_object_hits": {str(o): f"{hits[o]}/{n_pos[o]}" for o in learned},
     }
+
+
+def _inlier_sweep(gid_obj: dict[int, int], tests, learned: list[int], record: list) -> dict:
+    """Detection and false positives when a detection needs at least k RANSAC inliers
+    (:data:`INLIER_SWEEP`), from one run's detections (each object's best detection
+    per frame, so a stricter detector keeps the same ones, up to RANSAC's draws)."""
+    out = {}
+    for k in INLIER_SWEEP:
+        dets = [[d for d in ds if d.inliers >= k] for ds in record]
+        r = _evaluate(None, gid_obj, tests, learned, detections=dets)
+        out[str(k)] = {"detection_pct": r["detection_pct"],
+                       "false_positive_pct": r["false_positive_pct"]}
+    return out
 
 
 #: Cascade training of ``run_objects_bench(cascades=True)``: the learning loop's
@@ -450,7 +474,8 @@ def _run_pipeline(kind, learn_scenes, tests, learned, views, config, p, min_memb
         it = tqdm(learn_scenes, desc=f"learning ({kind})", unit="frame", leave=False)
     for k, (s, _target) in enumerate(it):
         t0 = time.perf_counter()
-        frags = extract_objects(s.image, p, config=config) if kind == "full" else [
+        frags = extract_objects_scaled(s.image, p, config=config, max_side=PERCEPTION_SIDE
+                                       ) if kind == "full" else [
             _oracle_fragment(s)]
         gids = grouper.partial_fit(frags, f"learn{k}")
         ms.append((time.perf_counter() - t0) * 1000.0)
@@ -477,6 +502,8 @@ def _run_pipeline(kind, learn_scenes, tests, learned, views, config, p, min_memb
         det, gid_obj = _train_detectors(grouper, big, method)
         rec: list = []
         res["detectors"][method] = _evaluate(det, gid_obj, tests, learned, record=rec)
+        res["detectors"][method]["by_min_inliers"] = _inlier_sweep(gid_obj, tests, learned,
+                                                                  rec)
         dets[method] = (det, gid_obj)
         kp_runs[method] = (gid_obj, rec)
     shown = None
@@ -776,6 +803,25 @@ def _sim_scene(world, catalogue, target, yaw, pool, rooms, rng, session=None,
     return Scene(obs.image, placed, background="sim")
 
 
+def check_frame(frame) -> tuple[int, int]:
+    """A camera frame size as ``(width, height)``, from a pair or a ``"WxH"`` string, with
+    the aspect of 4:3 and the 320 x 240 the perception works at as its smallest size."""
+    if isinstance(frame, str):
+        try:
+            fw, fh = (int(v) for v in frame.lower().split("x"))
+        except ValueError:
+            raise ParameterError(f"frame must look like 640x480, got {frame!r}") from None
+    else:
+        try:
+            fw, fh = (int(v) for v in frame)
+        except (TypeError, ValueError):
+            raise ParameterError(f"frame must be (width, height), got {frame!r}") from None
+    if fw < 320 or fh < 240 or fw * 3 != fh * 4:
+        raise ParameterError(f"frame {fw}x{fh}: a 4:3 frame of at least 320x240 is needed "
+                             "(the perception works at 320x240)")
+    return fw, fh
+
+
 def sim_learn_angles(learn_views: int = len(LEARN_ANGLES)) -> list[float]:
     """The learning yaws (degrees) of the simulator's bench: ``learn_views`` evenly
     spaced over the turn (18: the COIL protocol's 0°, 20°, …, 340°)."""
@@ -787,7 +833,8 @@ def sim_learn_angles(learn_views: int = len(LEARN_ANGLES)) -> list[float]:
 
 def sim_bench_scenes(photos, n_objects: int = 20, n_pool: int = 20, seed: int = 0,
                      n_negatives: int = 100, progress: bool = True,
-                     learn_views: int = len(LEARN_ANGLES)) -> tuple:
+                     learn_views: int = len(LEARN_ANGLES),
+                     frame: tuple[int, int] = (320, 240)) -> tuple:
     """The simulator's version of :func:`bench_scenes`: the same protocol, in the room of
     :class:`curiosa.robot.SimulatedWorld`.
 
@@ -805,6 +852,11 @@ def sim_bench_scenes(photos, n_objects: int = 20, n_pool: int = 20, seed: int = 
     consecutive views (each a third of the turn), as a tutor turns it in front of the
     robot: one arrangement per session, the head moving a little between views. Every
     test frame has its own arrangement. Negatives show 1–3 pool objects.
+
+    ``frame``: the camera's (width, height). Larger than 320 x 240, the learning loop's
+    perception still runs at 320 x 240 (:func:`curiosa.extract_objects_scaled`) and the
+    detectors learn from and search the full frames; the smallest target size scales
+    with the frame's area.
 
     Returns the tuple of :func:`bench_scenes` (``views`` and ``bg_test`` are None);
     scene objects carry their visible masks (occlusion included).
@@ -834,14 +886,16 @@ def sim_bench_scenes(photos, n_objects: int = 20, n_pool: int = 20, seed: int = 
 
         it = tqdm(jobs, desc="rendering the simulator's frames", unit="frame", leave=False)
     learn_scenes, tests = [], []
-    with SimulatedWorld(seed=seed) as world:
+    fw, fh = frame
+    min_pixels = round(200 * fw * fh / (320 * 240))
+    with SimulatedWorld(width=fw, height=fh, seed=seed) as world:
         session, shown = None, 0
         for o, a, w, is_learn in it:
             if is_learn and shown % per_session == 0:
                 session = _sim_setup(o, pool, w, rng)
             shown = shown + 1 if is_learn else 0
             s = _sim_scene(world, catalogue, o, math.radians(a), pool, w, rng,
-                           session if is_learn else None)
+                           session if is_learn else None, min_pixels=min_pixels)
             lab = None if o is None else o + 1
             (learn_scenes if is_learn else tests).append((s, lab))
     return (None, [o + 1 for o in learned], [o + 1 for o in pool], learn_scenes, tests,
@@ -855,7 +909,8 @@ def run_objects_bench(coil, backgrounds, n_objects: int = 20, n_scale: int = 50,
                       world: str = "coil", cascades: bool = False,
                       cascade_params: dict | None = None, cascade_groups: str = "all",
                       workers: int | None = 0, scheduler: str | None = None,
-                      learn_views: int = len(LEARN_ANGLES)) -> dict:
+                      learn_views: int = len(LEARN_ANGLES),
+                      frame: tuple[int, int] = (320, 240)) -> dict:
     """Run the whole benchmark; write ``objects.md``, ``objects.json`` and
     ``objects_gallery.png`` to ``out`` (``objects-sim.*`` for ``world="sim"``); return
     the results (with a ``summary`` line).
@@ -865,6 +920,9 @@ def run_objects_bench(coil, backgrounds, n_objects: int = 20, n_scale: int = 50,
     (:func:`sim_bench_scenes`; the photographs texture the objects and the walls, and
     the 50-object frame-budget test, a COIL one, is not run). ``learn_views``: learning
     frames per object (18 by default; :func:`sim_learn_angles`, :func:`coil_learn_angles`).
+    ``frame``: the simulator camera's (width, height); above 320 x 240 the perception
+    runs on the frame shrunk to 320 x 240 and the detectors on the full frame (the
+    composites are 320 x 240 only: COIL's views are 128 x 128).
 
     ``cascades``: also train a Viola–Jones cascade for every detector group of the full
     pipeline (``cascade_groups="all"``, as the learning loop does) or for each learned
@@ -877,6 +935,10 @@ def run_objects_bench(coil, backgrounds, n_objects: int = 20, n_scale: int = 50,
     if world not in ("coil", "sim"):
         raise ParameterError(f"world must be 'coil' or 'sim', got {world!r}")
     learn_angles = (sim_learn_angles if world == "sim" else coil_learn_angles)(learn_views)
+    frame = check_frame(frame)
+    if world == "coil" and frame != (320, 240):
+        raise ParameterError(f"frame {frame[0]}x{frame[1]}: the COIL composites are 320x240 "
+                             "(COIL's views are 128 x 128); other frames need --world sim")
     cp = {**BENCH_CASCADE_PARAMS, **(cascade_params or {})} if cascades else None
     if cp is not None:  # named now, not after the pipeline's minutes of work
         check_cascade_params(cp)
@@ -893,14 +955,14 @@ def run_objects_bench(coil, backgrounds, n_objects: int = 20, n_scale: int = 50,
     else:
         photos = [str(b[0]) for root in backgrounds for b in list_backgrounds(root)]
         views, learned, pool, learn_scenes, tests, bg_test = sim_bench_scenes(
-            photos, n_objects, n_objects, seed, n_negatives, progress, learn_views)
+            photos, n_objects, n_objects, seed, n_negatives, progress, learn_views, frame)
     results: dict = {
         "protocol": {
             "seed": seed, "learned_objects": learned, "learn_views": learn_angles,
             "test_views": TEST_ANGLES, "learning_scenes": len(learn_scenes),
             "test_scenes": len(tests), "negative_scenes": n_negatives,
             "config": config, "p": p, "min_members": min_members,
-            "backgrounds": [str(b) for b in backgrounds], "frame": [320, 240],
+            "backgrounds": [str(b) for b in backgrounds], "frame": list(frame),
             "world": world,
         }
     }
@@ -956,6 +1018,14 @@ def run_objects_bench(coil, backgrounds, n_objects: int = 20, n_scale: int = 50,
     return results
 
 
+def _frame_text(pr: dict) -> str:
+    fw, fh = pr.get("frame", (320, 240))
+    if (fw, fh) == (320, 240):
+        return "320 x 240 frames"
+    return (f"{fw} x {fh} frames (extraction and grouping on the frame shrunk to 320 x 240, "
+            "fragments cut from the full frame, the detectors trained and run on it)")
+
+
 def _markdown(r: dict, methods) -> str:
     pr = r["protocol"]
     sim = pr.get("world") == "sim"
@@ -969,7 +1039,7 @@ def _markdown(r: dict, methods) -> str:
         "# Object learning benchmark (`curiosa bench objects"
         + (" --world sim" if sim else "") + "`)",
         "",
-        f"{what}; 320 x 240 frames. Protocol and definitions: `curiosa/objects_bench.py` "
+        f"{what}; {_frame_text(pr)}. Protocol and definitions: `curiosa/objects_bench.py` "
         "docstring.",
         "",
         f"- seed {pr['seed']}, {len(pr['learned_objects'])} learned objects "
@@ -1013,6 +1083,12 @@ def _markdown(r: dict, methods) -> str:
                      f"{od['detection_pct_textured_objects']} ({od['textured_objects']}) |")
         lines.append(f"| {m}: false positives (% of image x object pairs) | 0.5 | "
                      f"{fd['false_positive_pct']} | {od['false_positive_pct']} |")
+        for k, v in fd.get("by_min_inliers", {}).items():
+            ov = od.get("by_min_inliers", {}).get(k, {})
+            lines.append(f"| {m} with >= {k} inliers: detection / false positives (%) | "
+                         f"90.3 / 0.5 | {v['detection_pct']} / {v['false_positive_pct']} | "
+                         f"{ov.get('detection_pct', '–')} / "
+                         f"{ov.get('false_positive_pct', '–')} |")
         lines.append(f"| {m}: ms per frame, detection (2 threads, no budget) | – | "
                      f"{fd['ms_per_frame_mean']} | {od['ms_per_frame_mean']} |")
     lines += _cascade_rows(f, o)
@@ -1092,6 +1168,8 @@ def _markdown_tail(r: dict, methods, sim: bool) -> list[str]:
         extra += f" --learn-views {len(pr['learn_views'])}"
     if not sim and "frame_budget" not in r:
         extra += " --scale-objects 0"
+    if list(pr.get("frame", (320, 240))) != [320, 240]:
+        extra += f" --frame {pr['frame'][0]}x{pr['frame'][1]}"
     if pr.get("config", "robot-mbd") != "robot-mbd":
         extra += f" --config {pr['config']}"
     if "cascades" in f:

@@ -203,6 +203,13 @@ def test_sim_bench_end_to_end(tmp_path):
                                                  n_hits(full["detectors"]["sift"]))
     assert n_hits(cas["cascade-3"]) >= 1  # a held-out view found by a cascade
     assert "Viola–Jones cascade, 3 neighbours" in (tmp_path / "objects-sim.md").read_text()
+    # stricter inlier counts, read off the same detections: fewer hits and false positives
+    sift = full["detectors"]["sift"]
+    rows = [sift] + [sift["by_min_inliers"][k] for k in ("5", "6", "8")]
+    for a, b in zip(rows, rows[1:], strict=False):
+        assert b["detection_pct"] <= a["detection_pct"]
+        assert b["false_positive_pct"] <= a["false_positive_pct"]
+    assert "sift with >= 5 inliers" in (tmp_path / "objects-sim.md").read_text()
     with pytest.raises(ParameterError, match="world"):
         run_objects_bench(coil=None, backgrounds=[], world="mars", out=tmp_path)
     with pytest.raises(ParameterError, match="cascade_params"):  # before any rendering
@@ -302,6 +309,24 @@ def test_learn_objects_in_the_simulator(tmp_path):
     assert "Traceback" not in p.stderr
     with Memory(mem) as m:
         assert m.n_steps == 36  # nothing lost
+
+
+def test_sim_bench_with_a_640_by_480_camera(tmp_path):
+    """`bench objects --world sim --frame 640x480`: the scenes are rendered at 640 x 480,
+    the perception runs at 320 x 240 and the fragments and detectors are in full-frame
+    pixels."""
+    from curiosa.objects_bench import run_objects_bench
+
+    r = run_objects_bench(coil=None, backgrounds=[FIXTURES / "saliency_mini"], n_objects=2,
+                          seed=0, out=tmp_path, n_negatives=2, methods=("sift",),
+                          progress=False, world="sim", frame=(640, 480))
+    assert r["protocol"]["frame"] == [640, 480]
+    md = (tmp_path / "objects-sim.md").read_text()
+    assert "640 x 480 frames (extraction and grouping on the frame shrunk" in md
+    assert "--frame 640x480" in md
+    full = r["full"]
+    assert full["extraction_iou50_pct"] >= 50  # masks mapped onto the 640 x 480 truth
+    assert full["grouping"]["objects_with_detector_group"] >= 1
 
 
 def test_tutor_show_turns_each_object(world):

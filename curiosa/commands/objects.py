@@ -93,6 +93,13 @@ def learn_objects_command(
         help="--cascade: drop a window whose colours are farther than this from its "
         "object's (chromaticity histogram distance, 0-1; 1 keeps every window, as the "
         "thesis does).")] = 0.6,
+    perception_side: Annotated[int, typer.Option(
+        help="Extract and group on the frame shrunk to this long side (the thesis's "
+        "320x240); the detectors learn from and search the full frame. 0: everything at "
+        "the frame's own size.")] = 320,
+    sim_frame: Annotated[str, typer.Option(
+        help="--sim: the simulated camera's frame, WxH (4:3, at least 320x240).")
+    ] = "320x240",
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
 ) -> None:
     """Learn objects on-line from images, a video, a camera or the simulator (thesis
@@ -117,6 +124,11 @@ def learn_objects_command(
         raise ParameterError(f"--every must be >= 1, got {every}")
     if cascade_neighbours < 0:
         raise ParameterError(f"--cascade-neighbours must be >= 0, got {cascade_neighbours}")
+    if perception_side != 0 and perception_side < 16:
+        raise ParameterError(f"--perception-side must be 0 or >= 16, got {perception_side}")
+    from ..objects_bench import check_frame
+
+    frame = check_frame(sim_frame)
     if not 0.0 < cascade_max_colour <= 1.0:
         raise ParameterError(
             f"--cascade-max-colour must be in (0, 1], got {cascade_max_colour}")
@@ -125,13 +137,15 @@ def learn_objects_command(
         if config is None:
             config = "default" if sim is not None else "robot-mbd"
         _learn(mem, memory, images, video, camera, out, min_members, method, p, config,
-               every, max_frames, budget_ms, quiet, cascade, (sim, sim_photos, seed),
-               cascade_neighbours=cascade_neighbours, cascade_max_colour=cascade_max_colour)
+               every, max_frames, budget_ms, quiet, cascade, (sim, sim_photos, seed, frame),
+               cascade_neighbours=cascade_neighbours, cascade_max_colour=cascade_max_colour,
+               perception_side=perception_side or None)
     finally:
         mem.close()
 
 
-def _frames_from_sim(n: int, photos: Path, seed: int, every: int
+def _frames_from_sim(n: int, photos: Path, seed: int, every: int,
+                     frame: tuple[int, int] = (320, 240)
                      ) -> Iterator[tuple[str, str, np.ndarray]]:
     """The simulated robot's view while a tutor shows it ``n`` objects (three more stand
     beside them); the room is papered with the photographs left after wrapping them."""
@@ -145,7 +159,7 @@ def _frames_from_sim(n: int, photos: Path, seed: int, every: int
     specs = object_catalogue(n + 3, files, seed=seed)
     used = {s.texture for s in specs}
     walls = tuple(f for f in files if f not in used)[:10] or tuple(files[:1])
-    with SimulatedWorld(seed=seed) as world:
+    with SimulatedWorld(width=frame[0], height=frame[1], seed=seed) as world:
         world.set_context(Context(walls=walls))
         for k, (spec, obs) in enumerate(tutor_show(world, specs[:n], specs[n:], seed=seed)):
             if k % every == 0:
@@ -153,8 +167,9 @@ def _frames_from_sim(n: int, photos: Path, seed: int, every: int
 
 
 def _learn(mem, memory, images, video, camera, out, min_members, method, p, config, every,
-           max_frames, budget_ms, quiet, cascade, sim=(None, None, 0),
-           cascade_neighbours: int = 3, cascade_max_colour: float = 0.6) -> None:
+           max_frames, budget_ms, quiet, cascade, sim=(None, None, 0, (320, 240)),
+           cascade_neighbours: int = 3, cascade_max_colour: float = 0.6,
+           perception_side: int | None = 320) -> None:
     import cv2
     from tqdm import tqdm
 
@@ -177,7 +192,7 @@ def _learn(mem, memory, images, video, camera, out, min_members, method, p, conf
         total = (n + every - 1) // every if n > 0 else None
         frames = _frames_from_capture(cap, video.name, every, live=False)
     elif sim[0] is not None:
-        frames = _frames_from_sim(sim[0], sim[1], sim[2], every)
+        frames = _frames_from_sim(sim[0], sim[1], sim[2], every, sim[3])
         total = (18 * sim[0] + every - 1) // every
     else:
         cap = cv2.VideoCapture(int(camera))
@@ -190,7 +205,8 @@ def _learn(mem, memory, images, video, camera, out, min_members, method, p, conf
     learner = ObjectLearner(mem, min_members=min_members, method=method, p=p,
                             config=config, budget_ms=budget_ms, cascade=cascade,
                             cascade_neighbours=cascade_neighbours,
-                            cascade_max_colour=cascade_max_colour)
+                            cascade_max_colour=cascade_max_colour,
+                            perception_side=perception_side)
     done = skipped = n_det = 0
     bar = tqdm(total=total, desc="learning", unit="frame", disable=quiet)
     try:
@@ -257,6 +273,10 @@ def bench_objects_command(
         "evenly over the turn, in three tutor sessions (a multiple of 3). COIL: 18 "
         "(0, 20, ..., 340 degrees) or a multiple of 27 (the views that are not test "
         "views, turn after turn, each frame a new scene).")] = 18,
+    frame: Annotated[str, typer.Option(
+        help="With --world sim: the camera's frame, WxH (4:3). Above 320x240 the "
+        "perception runs on the frame shrunk to 320x240 and the detectors on the full "
+        "frame.")] = "320x240",
     cascade_groups: Annotated[
         str,
         typer.Option(help="With --group-cascades: 'all' detector groups, as the learning "
@@ -294,7 +314,8 @@ def bench_objects_command(
                             objects, n_scale=10 if quick else scale_objects, seed=seed,
                             config=config, p=p, out=out, progress=True, world=world,
                             cascades=group_cascades, cascade_groups=cascade_groups,
-                            workers=workers, scheduler=scheduler, learn_views=learn_views)
+                            workers=workers, scheduler=scheduler, learn_views=learn_views,
+                            frame=frame)
     typer.echo(res["summary"])
     if cascade_ids:
         from ..detectors.cascade import run_cascade_benchmark
