@@ -65,3 +65,12 @@ def check_p(p: float) -> float:
     if not (0.0 < pf <= 1.0):
         raise ParameterError(f"p must be in (0, 1] (fraction of the long side), got {pf}")
     return pf
+
+
+def parse_size(text: str, what: str = "size") -> tuple[int, int]:
+    """``"640x480"`` as ``(640, 480)``, or a ParameterError naming ``what``."""
+    try:
+        w, h = (int(v) for v in str(text).lower().strip().split("x"))
+    except ValueError:
+        raise ParameterError(f"{what} must look like 640x480, got {text!r}") from None
+    return w, h

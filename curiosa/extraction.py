@@ -580,11 +580,17 @@ def extract_objects(
     return extract(image, p, config=config, **params).fragments
 
 
+#: Long side of the frame the loop's perception (saliency, segmentation, extraction,
+#: grouping) works at: the thesis's 320 x 240. Larger camera frames are shrunk for it and
+#: the fragments cut from the full frame (:func:`extract_objects_scaled`).
+PERCEPTION_SIDE = 320
+
+
 def extract_objects_scaled(
     image: np.ndarray,
     p: float | None = 0.4,
     *,
-    max_side: int | None = 320,
+    max_side: int | None = PERCEPTION_SIDE,
     config: str | PerceptionConfig = "default",
     **params,
 ) -> list[Fragment]:
@@ -615,7 +621,9 @@ def extract_objects_scaled(
     """
     img = as_rgb_image(image)
     h, w = img.shape[:2]
-    if max_side is not None and (isinstance(max_side, bool) or int(max_side) < 2 * MIN_SIDE):
+    if max_side is not None and (isinstance(max_side, bool)
+                                 or not isinstance(max_side, int | np.integer)
+                                 or max_side < 2 * MIN_SIDE):
         raise ParameterError(f"max_side must be an integer >= {2 * MIN_SIDE} or None, "
                              f"got {max_side!r}")
     if max_side is None or max(h, w) <= int(max_side):

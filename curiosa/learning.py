@@ -31,6 +31,7 @@ import numpy as np
 
 from .detectors.keypoints import Detection, KeypointDetector, ObjectModel, train_object
 from .errors import ParameterError
+from .extraction import PERCEPTION_SIDE
 from .grouping import chroma_distance, describe_crop
 from .memory import Memory
 
@@ -394,7 +395,7 @@ class ObjectLearner:
                  cascade: bool = False, cascade_params: dict | None = None,
                  cascade_neighbours: int = 3,
                  cascade_max_colour: float | None = CASCADE_MAX_COLOUR,
-                 threads: int = 2, perception_side: int | None = 320) -> None:
+                 threads: int = 2, perception_side: int | None = PERCEPTION_SIDE) -> None:
         if min_members < 1:
             raise ParameterError(f"min_members must be >= 1, got {min_members!r}")
         if retrain_growth <= 1.0:

@@ -89,7 +89,7 @@ from threadpoolctl import threadpool_limits  # a dependency of scikit-learn
 
 from .detectors.keypoints import KeypointDetector, draw_detections, train_object
 from .errors import DatasetError, ParameterError
-from .extraction import Fragment, extract_objects_scaled
+from .extraction import PERCEPTION_SIDE, Fragment, extract_objects_scaled
 from .grouping import FragmentGrouper
 from .learning import (
     CASCADE_GROUP_FRAGMENTS,
@@ -100,6 +100,7 @@ from .learning import (
 )
 from .parallel import parallel_map
 from .robot import Context, SimulatedWorld, object_catalogue  # pybullet loads on first use
+from .robot.sim import check_frame
 from .scenes import (
     Placed,
     Scene,
@@ -226,10 +227,6 @@ def _train_detectors(grouper, big: dict[int, int], method: str) -> tuple[Keypoin
 
 
 TEXTURED_KEYPOINTS = 50  # mean keypoints per template of a "textured" object
-#: Long side of the frame the loop's perception (extraction, grouping) works at: the
-#: thesis's 320 x 240; larger camera frames are shrunk for it and the fragments cut from
-#: the full frame (``run_objects_bench(frame=...)``).
-PERCEPTION_SIDE = 320
 CPU_REPEATS = 2  # full searches per frame and variant in the frame-budget test (least kept)
 #: Stricter RANSAC inlier counts read off each keypoint run's recorded detections (the
 #: detector's default is DEFAULT_MIN_INLIERS): larger frames hold more chance matches.
@@ -801,25 +798,6 @@ def _sim_scene(world, catalogue, target, yaw, pool, rooms, rng, session=None,
                                            int(xs.max() - xs.min() + 1),
                                            int(ys.max() - ys.min() + 1))))
     return Scene(obs.image, placed, background="sim")
-
-
-def check_frame(frame) -> tuple[int, int]:
-    """A camera frame size as ``(width, height)``, from a pair or a ``"WxH"`` string, with
-    the aspect of 4:3 and the 320 x 240 the perception works at as its smallest size."""
-    if isinstance(frame, str):
-        try:
-            fw, fh = (int(v) for v in frame.lower().split("x"))
-        except ValueError:
-            raise ParameterError(f"frame must look like 640x480, got {frame!r}") from None
-    else:
-        try:
-            fw, fh = (int(v) for v in frame)
-        except (TypeError, ValueError):
-            raise ParameterError(f"frame must be (width, height), got {frame!r}") from None
-    if fw < 320 or fh < 240 or fw * 3 != fh * 4:
-        raise ParameterError(f"frame {fw}x{fh}: a 4:3 frame of at least 320x240 is needed "
-                             "(the perception works at 320x240)")
-    return fw, fh
 
 
 def sim_learn_angles(learn_views: int = len(LEARN_ANGLES)) -> list[float]:

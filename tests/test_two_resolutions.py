@@ -58,7 +58,7 @@ def test_scaled_extraction_leaves_small_frames_alone_and_checks_max_side():
     a = curiosa.extract_objects(img, 0.4, config="robot-mbd")
     b = curiosa.extract_objects_scaled(img, 0.4, config="robot-mbd", max_side=320)
     assert [f.bbox for f in a] == [f.bbox for f in b]
-    for bad in (0, 10, True):
+    for bad in (0, 10, True, "abc", 320.0):
         with pytest.raises(ParameterError, match="max_side"):
             curiosa.extract_objects_scaled(img, max_side=bad)
 

@@ -9,13 +9,14 @@ import typer
 
 
 def _parse_sizes(text: str) -> tuple[tuple[int, int], ...]:
+    from .._validate import parse_size
     from ..errors import ParameterError
 
     out = []
     for part in text.split(","):
         try:
-            w, h = (int(v) for v in part.lower().strip().split("x"))
-        except ValueError:
+            w, h = parse_size(part)
+        except ParameterError:
             raise ParameterError(f"sizes must look like 320x240,640x480; got {text!r}") from None
         if w < 16 or h < 16:
             raise ParameterError(f"size {part.strip()} is too small (at least 16x16)")

@@ -126,7 +126,7 @@ def learn_objects_command(
         raise ParameterError(f"--cascade-neighbours must be >= 0, got {cascade_neighbours}")
     if perception_side != 0 and perception_side < 16:
         raise ParameterError(f"--perception-side must be 0 or >= 16, got {perception_side}")
-    from ..objects_bench import check_frame
+    from ..robot.sim import check_frame
 
     frame = check_frame(sim_frame)
     if not 0.0 < cascade_max_colour <= 1.0:

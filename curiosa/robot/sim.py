@@ -156,6 +156,27 @@ class Context:
     diffuse: float = 0.4
 
 
+def check_frame(frame) -> tuple[int, int]:
+    """A camera frame size as ``(width, height)``, from a pair or a ``"WxH"`` string: 4:3,
+    and at least the 320 x 240 the perception works at
+    (:data:`curiosa.extraction.PERCEPTION_SIDE`)."""
+    from .._validate import parse_size
+    from ..extraction import PERCEPTION_SIDE
+
+    if isinstance(frame, str):
+        fw, fh = parse_size(frame, "frame")
+    else:
+        try:
+            fw, fh = (int(v) for v in frame)
+        except (TypeError, ValueError):
+            raise ParameterError(f"frame must be (width, height), got {frame!r}") from None
+    side, other = PERCEPTION_SIDE, PERCEPTION_SIDE * 3 // 4
+    if fw < side or fh < other or fw * 3 != fh * 4:
+        raise ParameterError(f"frame {fw}x{fh}: a 4:3 frame of at least {side}x{other} is "
+                             f"needed (the perception works at {side}x{other})")
+    return fw, fh
+
+
 def object_catalogue(n: int, textures: list[str | os.PathLike], seed: int = 0,
                      plain_share: float = 0.25) -> list[ObjectSpec]:
     """``n`` distinct objects drawn from ``seed``.
