@@ -430,8 +430,9 @@ def test_index_option_defaults_and_validation(lite, sift):
 
     assert isinstance(lite._index, _IVFIndex)
     assert not isinstance(sift._index, _IVFIndex)
-    with pytest.raises(ParameterError):
-        KeypointDetector("orb", index="ivf")
+    orb = KeypointDetector("orb")
+    assert orb._index_kind() == "ivf"
+    assert KeypointDetector("orb", index="flann")._index_kind() == "flann"
     with pytest.raises(ParameterError):
         KeypointDetector("lite", index="hnsw")
     with pytest.raises(ParameterError):
@@ -446,6 +447,82 @@ def test_lite_with_flann_index_and_sift_with_ivf_still_detect(lite, sift):
             det.add(m)
         assert any(d.label == 16 for d in det.detect(s.image)), (base.method, index)
         det.close()
+
+
+def _brute_hamming(X, Q, k):
+    d = (np.unpackbits(Q, axis=1)[:, None, :] != np.unpackbits(X, axis=1)[None]).sum(axis=2)
+    idx = np.argsort(d, axis=1, kind="stable")[:, :k]
+    return idx, np.take_along_axis(d, idx, axis=1)
+
+
+def _clustered_bits(rng, n, n_centres=60, flip=0.12):
+    """ORB-like binary descriptors: noisy copies of a few centres (views of one texture
+    share most bits)."""
+    centres = rng.integers(0, 2, (n_centres, 256), dtype=np.uint8)
+    bits = centres[rng.integers(0, n_centres, n)]
+    bits ^= (rng.random(bits.shape) < flip).astype(np.uint8)
+    return np.packbits(bits, axis=1)
+
+
+def test_binary_ivf_probing_every_list_is_an_exact_hamming_search():
+    from curiosa.detectors.keypoints import _BinaryIVFIndex
+
+    rng = np.random.default_rng(3)
+    X = _clustered_bits(rng, 3000)
+    Q = np.vstack([X[:40], _clustered_bits(rng, 40)])
+    ref_i, ref_d = _brute_hamming(X, Q, 6)
+    ix = _BinaryIVFIndex(X, probes=10_000)
+    idx, dist = ix.knnSearch(Q, 6)
+    assert idx.dtype == np.int32 and dist.dtype == np.float32 and idx.shape == (80, 6)
+    np.testing.assert_array_equal(dist, ref_d)  # Hamming distances, nearest first
+    np.testing.assert_array_equal(idx[:40, 0], np.arange(40))  # the queries themselves
+    # the returned neighbours are at those distances (ties may come in another order)
+    got = (np.unpackbits(Q, axis=1)[:, None, :] != np.unpackbits(X[idx], axis=2)).sum(axis=2)
+    np.testing.assert_array_equal(got, ref_d)
+    assert len(set(idx.ravel().tolist())) > 40
+    a = _BinaryIVFIndex(X, probes=4).knnSearch(Q, 6)  # deterministic
+    b = _BinaryIVFIndex(X, probes=4).knnSearch(Q, 6)
+    np.testing.assert_array_equal(a[0], b[0])
+    # few descriptors: missing neighbours are -1 at infinite distance, as FLANN pads
+    idx, dist = _BinaryIVFIndex(X[:3], probes=1).knnSearch(X[:2], 5)
+    assert np.all((idx >= 0) == np.isfinite(dist)) and list(idx[:, 0]) == [0, 1]
+    with pytest.raises(ParameterError, match="binary descriptors"):
+        _BinaryIVFIndex(np.zeros((5, 30), np.uint8))
+
+
+def test_binary_ivf_finds_the_true_nearest_orb_neighbours():
+    """On real ORB descriptors of COIL views, the default four probes find nearly every
+    exact nearest neighbour of the held-out views' descriptors."""
+    from curiosa.detectors.keypoints import _BinaryIVFIndex
+
+    def descriptors(angles):
+        return np.vstack([t.descriptors for o in OBJ_IDS for t in train_object(
+            o, *zip(*[view(o, a) for a in angles], strict=True), method="orb",
+            max_templates=len(angles)).templates])
+
+    X = descriptors((0, 20, 40, 60))
+    Q = descriptors(HELD_OUT)
+    assert len(X) > 1500 and len(Q) > 500
+    _, ref_d = _brute_hamming(X, Q, 1)
+    _, dist = _BinaryIVFIndex(X).knnSearch(Q, 6)
+    found = dist[:, 0] == ref_d[:, 0]  # the nearest distance found (ties: any of them)
+    assert found.mean() > 0.85
+    # and nearly always for the close pairs, the ones a ratio test keeps
+    close = ref_d[:, 0] < 40
+    assert close.sum() > 300 and found[close].mean() > 0.9
+
+
+def test_orb_with_lsh_and_with_the_binary_inverted_file_both_detect():
+    base = _trained("orb", threads=1)
+    s = scene(16, 10, None, 0, seed=1)
+    for index in ("auto", "flann"):
+        det = KeypointDetector("orb", budget_ms=None, threads=1, index=index)
+        for m in base.models.values():
+            det.add(m)
+        assert [d.label for d in det.detect(s.image)] == [16], index
+        assert det.detect(background(1)[0]) == []
+        det.close()
+    base.close()
 
 
 def _pose_cluster_reference(tid, src_attr, dst_attr, n_templates):
@@ -778,3 +855,4 @@ def test_ivf_index_exact_with_code_dims_not_a_multiple_of_four():
     for dims in (7, 13):  # the scan's four-dimension passes and the remainder
         idx, _ = _IVFIndex(X, probes=10_000, code_dims=dims, extra=800).knnSearch(Q, 5)
         np.testing.assert_array_equal(idx, ref_i)
+

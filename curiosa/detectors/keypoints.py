@@ -1267,6 +1267,156 @@ class _IVFIndex:
                          self.probes, int(k), int(k) + self.extra)
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _popcount64(x):
+    """Set bits of a uint64 (the SWAR count; LLVM turns it into one popcnt)."""
+    x = x - ((x >> np.uint64(1)) & np.uint64(0x5555555555555555))
+    x = (x & np.uint64(0x3333333333333333)) + ((x >> np.uint64(2)) & np.uint64(0x3333333333333333))
+    x = (x + (x >> np.uint64(4))) & np.uint64(0x0F0F0F0F0F0F0F0F)
+    return (x * np.uint64(0x0101010101010101)) >> np.uint64(56)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _hamming(a, b):
+    s = np.uint64(0)
+    for w in range(a.shape[0]):
+        s += _popcount64(a[w] ^ b[w])
+    return s
+
+
+@numba.njit(cache=True, nogil=True)
+def _hamming_nearest(X, C):
+    """Index of each row of X's nearest row of C (uint64 words, Hamming)."""
+    out = np.empty(X.shape[0], np.int64)
+    for i in range(X.shape[0]):
+        best, bj = np.uint64(1 << 62), 0
+        for j in range(C.shape[0]):
+            s = _hamming(X[i], C[j])
+            if s < best:
+                best, bj = s, j
+        out[i] = bj
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _bit_votes(bits, a, n_lists):
+    """Per list: members (n_lists,) and how many of them set each bit (n_lists, n_bits)."""
+    n, nb = bits.shape
+    votes = np.zeros((n_lists, nb), np.int32)
+    size = np.zeros(n_lists, np.int32)
+    for i in range(n):
+        c = a[i]
+        size[c] += 1
+        for b in range(nb):
+            votes[c, b] += bits[i, b]
+    return votes, size
+
+
+@numba.njit(cache=True, nogil=True)
+def _bivf_scan(Q, X, ids, offs, cen, n_probe, k):
+    """k nearest neighbours (Hamming) of each row of Q among the members of its
+    ``n_probe`` nearest lists; descriptors as uint64 words. The lists are visited in
+    turn, each with all the queries that probe it (every list read from memory once per
+    call). Returns (nq, k) int32 indices (-1: fewer found) and float32 distances (inf),
+    nearest first, as FLANN's ``knnSearch``."""
+    nq = Q.shape[0]
+    n_lists = cen.shape[0]
+    n_probe = min(n_probe, n_lists)
+    pl = np.empty((nq, n_probe), np.int64)
+    pd = np.empty(n_probe, np.uint64)
+    for q in range(nq):
+        n_p = 0
+        for c in range(n_lists):
+            v = _hamming(Q[q], cen[c])
+            if n_p < n_probe or v < pd[n_probe - 1]:
+                pos = n_p if n_p < n_probe else n_probe - 1
+                while pos > 0 and pd[pos - 1] > v:
+                    pd[pos] = pd[pos - 1]
+                    pl[q, pos] = pl[q, pos - 1]
+                    pos -= 1
+                pd[pos] = v
+                pl[q, pos] = c
+                if n_p < n_probe:
+                    n_p += 1
+    cnt = np.zeros(n_lists + 1, np.int64)
+    for q in range(nq):
+        for p in range(n_probe):
+            cnt[pl[q, p] + 1] += 1
+    for c in range(n_lists):
+        cnt[c + 1] += cnt[c]
+    fill = cnt[:-1].copy()
+    qs = np.empty(nq * n_probe, np.int64)
+    for q in range(nq):
+        for p in range(n_probe):
+            c = pl[q, p]
+            qs[fill[c]] = q
+            fill[c] += 1
+    I = np.full((nq, k), -1, np.int32)
+    D = np.full((nq, k), np.inf, np.float32)
+    for c in range(n_lists):
+        for t_ in range(cnt[c], cnt[c + 1]):
+            q = qs[t_]
+            qrow = Q[q]
+            bd = D[q]
+            bi = I[q]
+            for m in range(offs[c], offs[c + 1]):
+                s = np.float32(_hamming(qrow, X[m]))
+                if s < bd[k - 1]:
+                    pos = k - 1
+                    while pos > 0 and bd[pos - 1] > s:
+                        bd[pos] = bd[pos - 1]
+                        bi[pos] = bi[pos - 1]
+                        pos -= 1
+                    bd[pos] = s
+                    bi[pos] = ids[m]
+    return I, D
+
+
+class _BinaryIVFIndex:
+    """Inverted-file nearest-neighbour index for binary descriptors (ORB, Hamming).
+
+    The descriptors are clustered by k-majority (k-means in Hamming space: a list's
+    centre has each bit its members mostly have; deterministic, seeded, on a subsample)
+    into about ``2.5 sqrt(n)`` lists; a query's distances to the members of its
+    ``probes`` nearest lists are exact Hamming distances (:func:`_bivf_scan`, popcounts
+    on 64-bit words). FLANN's LSH tables suit random bits, but ORB's descriptors of
+    similar textures share long prefixes, so its buckets fill up: on the simulator's
+    640 x 480 frames (20 objects, 115,000 template descriptors) LSH took 80 ms per frame
+    for its lookups; this index takes about a sixth of that and its ratio-test
+    detections equal those of an exact search.
+    """
+
+    def __init__(self, data: np.ndarray, probes: int = 4, n_lists: int | None = None,
+                 iterations: int = 6, seed: int = 0):
+        data = np.ascontiguousarray(data, np.uint8)
+        if data.ndim != 2 or data.shape[1] % 8:
+            raise ParameterError(f"binary descriptors must be (n, 8k) uint8, got {data.shape}")
+        X = data.view(np.uint64)
+        n = len(X)
+        C = int(n_lists) if n_lists else max(1, int(round(2.5 * math.sqrt(n))))
+        C = min(C, n)
+        rng = np.random.default_rng(seed)
+        pick = np.arange(n) if n <= 48 * C else np.sort(rng.choice(n, 48 * C, replace=False))
+        train, train_bits = X[pick], np.unpackbits(data[pick], axis=1)
+        cen = train[np.sort(rng.choice(len(train), C, replace=False))].copy()
+        for _ in range(iterations):
+            votes, size = _bit_votes(train_bits, _hamming_nearest(train, cen), C)
+            nz = size > 0  # an emptied list keeps its centre
+            cen[nz] = np.packbits(2 * votes[nz] > size[nz, None], axis=1).view(np.uint64)
+        a = _hamming_nearest(X, cen)
+        order = np.argsort(a, kind="stable")
+        self.centroids = np.ascontiguousarray(cen)
+        self.offsets = np.r_[0, np.cumsum(np.bincount(a, minlength=C))].astype(np.int64)
+        self.ids = order.astype(np.int32)
+        self.data = np.ascontiguousarray(X[order])
+        self.probes = max(1, min(int(probes), C))
+
+    def knnSearch(self, q, k, params=None):  # noqa: N802 - FLANN's name
+        q = np.ascontiguousarray(q, np.uint8).view(np.uint64)
+        return _bivf_scan(q, self.data, self.ids, self.offsets, self.centroids,
+                          self.probes, int(k))
+
+
 def _template_attrs(t: Template) -> np.ndarray:
     """(n, 2) orientation and size of a template's keypoints (NaN when not stored)."""
     if t.angles is None or t.scales is None or len(t.angles) != len(t.points):
@@ -1548,7 +1698,7 @@ class KeypointDetector:
         not started by then are skipped. None = try every template.
     strategy : {"index", "templates"}, default "index"
         ``"index"``: one approximate nearest-neighbour index (see ``index``: FLANN kd-trees
-        for SIFT, LSH for ORB, an inverted file for "lite") over the descriptors of every
+        for SIFT, inverted files for "lite" and ORB) over the descriptors of every
         template; each frame descriptor is matched
         once, the ratio test compares its nearest neighbour with the nearest one of a
         *different object* (Lowe 2004: neighbouring views of one object share points);
@@ -1561,10 +1711,12 @@ class KeypointDetector:
         strategy.
     index : {"auto", "flann", "ivf"}, default "auto"
         Nearest-neighbour index of the index strategy: FLANN (randomised kd-trees, or LSH
-        for ORB) or an inverted file (k-means lists, int8 codes re-ranked on the float
-        descriptors; float descriptors only; see :class:`_IVFIndex`), which finds many
-        more of the true nearest neighbours at the same cost. "auto": the inverted
-        file for "lite", FLANN for SIFT and ORB.
+        for ORB) or an inverted file (float descriptors: k-means lists, int8 codes
+        re-ranked on the floats, :class:`_IVFIndex`, which finds many more of the true
+        nearest neighbours than kd-trees at the same cost; ORB: k-majority lists, exact
+        Hamming distances within them, :class:`_BinaryIVFIndex`, about a sixth of LSH's
+        lookup time for the same detections). "auto": FLANN for SIFT, the inverted file
+        for "lite" and ORB.
     probes : int, default 4
         Lists of the inverted file searched per frame descriptor.
     frame_scale : float, default 1
@@ -1635,8 +1787,6 @@ class KeypointDetector:
             raise ParameterError(f"threads must be >= 1, got {threads!r}")
         if index not in ("auto", "flann", "ivf"):
             raise ParameterError(f"index must be 'auto', 'flann' or 'ivf', got {index!r}")
-        if index == "ivf" and method == "orb":
-            raise ParameterError("index='ivf' needs float descriptors (sift or lite), not orb")
         if probes < 1:
             raise ParameterError(f"probes must be >= 1, got {probes!r}")
         if budget_ms is not None and budget_ms <= 0:
@@ -1810,7 +1960,7 @@ class KeypointDetector:
     # -- strategy "index": one nearest-neighbour index over all templates ------------------
     def _index_kind(self) -> str:
         if self.index == "auto":
-            return "ivf" if self.method == "lite" else "flann"
+            return "flann" if self.method == "sift" else "ivf"
         return self.index
 
     def _build_index(self) -> None:
@@ -1831,7 +1981,8 @@ class KeypointDetector:
             return
         self._idx_data = np.ascontiguousarray(np.vstack(descs))  # flann keeps a pointer
         if self._index_kind() == "ivf":
-            self._index = _IVFIndex(self._idx_data, probes=self.probes)
+            ivf = _BinaryIVFIndex if self.method == "orb" else _IVFIndex
+            self._index = ivf(self._idx_data, probes=self.probes)
         else:
             if self.method != "orb":
                 params = {"algorithm": 1, "trees": 4}  # randomised kd-trees
