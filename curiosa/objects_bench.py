@@ -880,6 +880,25 @@ def sim_bench_scenes(photos, n_objects: int = 20, n_pool: int = 20, seed: int = 
             None)
 
 
+def sim_photo_textured(n_objects: int = 20, n_pool: int = 20, seed: int = 0) -> list[int]:
+    """Labels (1..n_objects) of the learned objects :func:`sim_bench_scenes` wraps in a
+    photograph; the others are plain-coloured primitives or the duck, mug and soccer-ball
+    meshes (the catalogue draws texture or not from its own seed, whatever the
+    photographs)."""
+    n_all = n_objects + n_pool
+    cat = object_catalogue(n_all, [f"photo{i}" for i in range(n_all)], seed=seed)
+    return [i + 1 for i, spec in enumerate(cat[:n_objects]) if spec.texture is not None]
+
+
+def _photo_textured_pct(det_results: dict, labels: list[int]) -> dict:
+    """Detection on the photo-textured learned objects, from a run's per-object hits."""
+    hits = n = 0
+    for lab in labels:
+        h, t = det_results["per_object_hits"][str(lab)].split("/")
+        hits, n = hits + int(h), n + int(t)
+    return {"detection_pct": round(100.0 * hits / max(n, 1), 2), "objects": len(labels)}
+
+
 def run_objects_bench(coil, backgrounds, n_objects: int = 20, n_scale: int = 50,
                       seed: int = 0, config: str = "robot-mbd", p: float = 0.4,
                       out="bench/results", min_members: int = 5, n_negatives: int = 100,
@@ -955,6 +974,13 @@ def run_objects_bench(coil, backgrounds, n_objects: int = 20, n_scale: int = 50,
                                                      views, config, p, min_members, methods,
                                                      progress)
     results["oracle_extraction"] = oracle
+    if world == "sim":  # the catalogue knows which objects carry a photograph
+        photo = sim_photo_textured(n_objects, n_objects, seed)
+        results["protocol"]["photo_textured_objects"] = photo
+        for part in (full, oracle):
+            for m in methods:
+                part["detectors"][m]["photo_textured"] = _photo_textured_pct(
+                    part["detectors"][m], photo)
     if world == "coil" and n_scale > 0:
         results["frame_budget"] = _scale_test(views, n_scale, pool, bg_test,
                                               np.random.default_rng(seed + 1), methods,
@@ -1059,6 +1085,11 @@ def _markdown(r: dict, methods) -> str:
                      f"keypoints per template; count) | 90.3 (SURF) | "
                      f"{fd['detection_pct_textured_objects']} ({fd['textured_objects']}) | "
                      f"{od['detection_pct_textured_objects']} ({od['textured_objects']}) |")
+        if "photo_textured" in fd:
+            fp_, op_ = fd["photo_textured"], od["photo_textured"]
+            lines.append(f"| {m}: detection, objects wrapped in a photograph (count) | "
+                         f"90.3 (SURF) | {fp_['detection_pct']} ({fp_['objects']}) | "
+                         f"{op_['detection_pct']} ({op_['objects']}) |")
         lines.append(f"| {m}: false positives (% of image x object pairs) | 0.5 | "
                      f"{fd['false_positive_pct']} | {od['false_positive_pct']} |")
         for k, v in fd.get("by_min_inliers", {}).items():

@@ -210,6 +210,18 @@ def test_sim_bench_end_to_end(tmp_path):
         assert b["detection_pct"] <= a["detection_pct"]
         assert b["false_positive_pct"] <= a["false_positive_pct"]
     assert "sift with >= 5 inliers" in (tmp_path / "objects-sim.md").read_text()
+    # detection on the objects the catalogue wrapped in a photograph, from the same hits
+    from curiosa.objects_bench import sim_photo_textured
+    from curiosa.robot import object_catalogue
+    from curiosa.scenes import list_backgrounds
+
+    photos = [str(b[0]) for b in list_backgrounds(FIXTURES / "saliency_mini")]
+    real = object_catalogue(4, photos[:4], seed=0)  # whatever the photographs
+    assert sim_photo_textured(2, 2, 0) == [i + 1 for i in range(2) if real[i].texture]
+    assert saved["protocol"]["photo_textured_objects"] == sim_photo_textured(2, 2, 0)
+    pt = sift["photo_textured"]
+    assert pt["objects"] == len(sim_photo_textured(2, 2, 0)) and 0 <= pt["detection_pct"] <= 100
+    assert "objects wrapped in a photograph" in (tmp_path / "objects-sim.md").read_text()
     with pytest.raises(ParameterError, match="world"):
         run_objects_bench(coil=None, backgrounds=[], world="mars", out=tmp_path)
     with pytest.raises(ParameterError, match="cascade_params"):  # before any rendering
