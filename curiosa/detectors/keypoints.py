@@ -1045,6 +1045,63 @@ class DetectionStats:
 _SAFE_FASTMATH = {"nsz", "arcp", "contract", "afn", "reassoc"}
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _keep_best(bd, bi, s, i):
+    """Insert neighbour ``i`` at distance ``s`` into the sorted k-best lists ``bd``
+    (distances) and ``bi`` (indices) if it is nearer than their last."""
+    k = bd.shape[0]
+    if s < bd[k - 1]:
+        pos = k - 1
+        while pos > 0 and bd[pos - 1] > s:
+            bd[pos] = bd[pos - 1]
+            bi[pos] = bi[pos - 1]
+            pos -= 1
+        bd[pos] = s
+        bi[pos] = i
+
+
+@numba.njit(cache=True, nogil=True)
+def _probe_lists(cdist, c2, n_probe):
+    """Which queries probe which list: each query (row of ``cdist``) probes the
+    ``n_probe`` lists of smallest ``cdist[q, c] + c2[c]``; returns ``(cnt, qs)``, the
+    queries probing list ``c`` being ``qs[cnt[c]:cnt[c + 1]]``, so that a scan can visit
+    the lists in turn and read each from memory once per call."""
+    nq, n_lists = cdist.shape
+    n_probe = min(n_probe, n_lists)
+    # the n_probe nearest centroids of every query (insertion into a short list)
+    pl = np.empty((nq, n_probe), np.int64)
+    pd = np.empty(n_probe, np.float32)
+    for q in range(nq):
+        n_p = 0
+        for c in range(n_lists):
+            v = cdist[q, c] + c2[c]
+            if n_p < n_probe or v < pd[n_probe - 1]:
+                pos = n_p if n_p < n_probe else n_probe - 1
+                while pos > 0 and pd[pos - 1] > v:
+                    pd[pos] = pd[pos - 1]
+                    pl[q, pos] = pl[q, pos - 1]
+                    pos -= 1
+                pd[pos] = v
+                pl[q, pos] = c
+                if n_p < n_probe:
+                    n_p += 1
+    # the queries of every list
+    cnt = np.zeros(n_lists + 1, np.int64)
+    for q in range(nq):
+        for p in range(n_probe):
+            cnt[pl[q, p] + 1] += 1
+    for c in range(n_lists):
+        cnt[c + 1] += cnt[c]
+    fill = cnt[:-1].copy()
+    qs = np.empty(nq * n_probe, np.int64)
+    for q in range(nq):
+        for p in range(n_probe):
+            c = pl[q, p]
+            qs[fill[c]] = q
+            fill[c] += 1
+    return cnt, qs
+
+
 @numba.njit(cache=True, nogil=True, fastmath=_SAFE_FASTMATH)
 def _ivf_scan(Qq, Q, Xq, X, ids, offs, cdist, c2, n_probe, k, kq):
     """k nearest neighbours of each row of Q among the members of its ``n_probe`` lists
@@ -1064,38 +1121,8 @@ def _ivf_scan(Qq, Q, Xq, X, ids, offs, cdist, c2, n_probe, k, kq):
     nq, d = Q.shape
     dc = Qq.shape[1]
     n_lists = cdist.shape[1]
-    n_probe = min(n_probe, n_lists)
-    # 1. the n_probe nearest centroids of every query (insertion into a short list)
-    pl = np.empty((nq, n_probe), np.int64)
-    pd = np.empty(n_probe, np.float32)
-    for q in range(nq):
-        n_p = 0
-        for c in range(n_lists):
-            v = cdist[q, c] + c2[c]
-            if n_p < n_probe or v < pd[n_probe - 1]:
-                pos = n_p if n_p < n_probe else n_probe - 1
-                while pos > 0 and pd[pos - 1] > v:
-                    pd[pos] = pd[pos - 1]
-                    pl[q, pos] = pl[q, pos - 1]
-                    pos -= 1
-                pd[pos] = v
-                pl[q, pos] = c
-                if n_p < n_probe:
-                    n_p += 1
-    # 2. the queries of every list
-    cnt = np.zeros(n_lists + 1, np.int64)
-    for q in range(nq):
-        for p in range(n_probe):
-            cnt[pl[q, p] + 1] += 1
-    for c in range(n_lists):
-        cnt[c + 1] += cnt[c]
-    fill = cnt[:-1].copy()
-    qs = np.empty(nq * n_probe, np.int64)
-    for q in range(nq):
-        for p in range(n_probe):
-            c = pl[q, p]
-            qs[fill[c]] = q
-            fill[c] += 1
+    # 1-2. the queries of every list (:func:`_probe_lists`)
+    cnt, qs = _probe_lists(cdist, c2, n_probe)
     # 3. list by list: code distances, the kq best per query. The codes of a list are
     # stored dimension by dimension, so that the distances to all its members are
     # computed together (vectorised across members, no horizontal sums), then selected in
@@ -1176,14 +1203,7 @@ def _ivf_scan(Qq, Q, Xq, X, ids, offs, cdist, c2, n_probe, k, kq):
             for j in range(d):
                 t = Q[q, j] - X[m, j]
                 s += t * t
-            if s < bd[k - 1]:
-                pos = k - 1
-                while pos > 0 and bd[pos - 1] > s:
-                    bd[pos] = bd[pos - 1]
-                    bi[pos] = bi[pos - 1]
-                    pos -= 1
-                bd[pos] = s
-                bi[pos] = ids[m]
+            _keep_best(bd, bi, s, ids[m])
     return I, D
 
 
@@ -1321,36 +1341,11 @@ def _bivf_scan(Q, X, ids, offs, cen, n_probe, k):
     nearest first, as FLANN's ``knnSearch``."""
     nq = Q.shape[0]
     n_lists = cen.shape[0]
-    n_probe = min(n_probe, n_lists)
-    pl = np.empty((nq, n_probe), np.int64)
-    pd = np.empty(n_probe, np.uint64)
+    cdist = np.empty((nq, n_lists), np.float32)
     for q in range(nq):
-        n_p = 0
         for c in range(n_lists):
-            v = _hamming(Q[q], cen[c])
-            if n_p < n_probe or v < pd[n_probe - 1]:
-                pos = n_p if n_p < n_probe else n_probe - 1
-                while pos > 0 and pd[pos - 1] > v:
-                    pd[pos] = pd[pos - 1]
-                    pl[q, pos] = pl[q, pos - 1]
-                    pos -= 1
-                pd[pos] = v
-                pl[q, pos] = c
-                if n_p < n_probe:
-                    n_p += 1
-    cnt = np.zeros(n_lists + 1, np.int64)
-    for q in range(nq):
-        for p in range(n_probe):
-            cnt[pl[q, p] + 1] += 1
-    for c in range(n_lists):
-        cnt[c + 1] += cnt[c]
-    fill = cnt[:-1].copy()
-    qs = np.empty(nq * n_probe, np.int64)
-    for q in range(nq):
-        for p in range(n_probe):
-            c = pl[q, p]
-            qs[fill[c]] = q
-            fill[c] += 1
+            cdist[q, c] = np.float32(_hamming(Q[q], cen[c]))
+    cnt, qs = _probe_lists(cdist, np.zeros(n_lists, np.float32), n_probe)
     I = np.full((nq, k), -1, np.int32)
     D = np.full((nq, k), np.inf, np.float32)
     for c in range(n_lists):
@@ -1361,14 +1356,7 @@ def _bivf_scan(Q, X, ids, offs, cen, n_probe, k):
             bi = I[q]
             for m in range(offs[c], offs[c + 1]):
                 s = np.float32(_hamming(qrow, X[m]))
-                if s < bd[k - 1]:
-                    pos = k - 1
-                    while pos > 0 and bd[pos - 1] > s:
-                        bd[pos] = bd[pos - 1]
-                        bi[pos] = bi[pos - 1]
-                        pos -= 1
-                    bd[pos] = s
-                    bi[pos] = ids[m]
+                _keep_best(bd, bi, s, ids[m])
     return I, D
 
 
