@@ -454,6 +454,15 @@ def _cascade_measures(grouper, big, learn_scenes, tests, learned, params, keypoi
             both = [a + b for a, b in zip(kp_dets, dets, strict=True)]
             res[f"{method}+cascade-{k}"] = _evaluate(None, {**kp_gid_obj, **gid_obj}, tests,
                                                      learned, detections=both)
+            if variant:
+                continue
+            # stricter keypoints beside the cascades (the run's own detections, as in
+            # :func:`_inlier_sweep`): the false positives of both add up
+            for n in INLIER_SWEEP:
+                both = [[d for d in a if d.inliers >= n] + b
+                        for a, b in zip(kp_dets, dets, strict=True)]
+                res[f"{method}-i{n}+cascade-{k}"] = _evaluate(
+                    None, {**kp_gid_obj, **gid_obj}, tests, learned, detections=both)
     return res, per_k[(CASCADE_NEIGHBOURS[0], "")]
 
 
@@ -1150,8 +1159,10 @@ def _cascade_rows(f: dict, o: dict) -> list[str]:
             "no-filter": ", without the colour filter",
             "by-neighbours": ", no colour filter, a shared place to the most windows",
         }[variant]
+        kp, _, inl = name.split("+")[0].partition("-i")
+        kp = f"{kp} with >= {inl} inliers" if inl else kp
         what = (f"Viola–Jones cascade, {at}" if name.startswith("cascade")
-                else f"{name.split('+')[0]} or cascade ({at})")
+                else f"{kp} or cascade ({at})")
         thesis = "81.3" if name.startswith("cascade") else "–"
         key = "detection_pct_objects_with_detector"
         rows.append(f"| {what}: detection on held-out views (%) [objects with a detector] | "

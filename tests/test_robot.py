@@ -202,6 +202,13 @@ def test_sim_bench_end_to_end(tmp_path):
     assert n_hits(cas["sift+cascade-3"]) >= max(n_hits(cas["cascade-3"]),
                                                  n_hits(full["detectors"]["sift"]))
     assert n_hits(cas["cascade-3"]) >= 1  # a held-out view found by a cascade
+    # stricter keypoints beside the cascades: between the cascades alone and the union
+    for n in ("5", "8"):
+        mid = cas[f"sift-i{n}+cascade-3"]
+        assert n_hits(cas["cascade-3"]) <= n_hits(mid) <= n_hits(cas["sift+cascade-3"])
+        assert mid["false_positive_pct"] <= cas["sift+cascade-3"]["false_positive_pct"]
+    assert "sift with >= 5 inliers or cascade (3 neighbours" in (
+        tmp_path / "objects-sim.md").read_text()
     assert "Viola–Jones cascade, 3 neighbours" in (tmp_path / "objects-sim.md").read_text()
     # stricter inlier counts, read off the same detections: fewer hits and false positives
     sift = full["detectors"]["sift"]
