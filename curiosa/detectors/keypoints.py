@@ -1371,7 +1371,8 @@ class _BinaryIVFIndex:
     similar textures share long prefixes, so its buckets fill up: on the simulator's
     640 x 480 frames (20 objects, 115,000 template descriptors) LSH took 80 ms per frame
     for its lookups; this index takes about a sixth of that and its ratio-test
-    detections equal those of an exact search.
+    detections equal those of an exact search. Building it takes about 0.7 s for those
+    115,000 descriptors (LSH 0.5 s) and grows as ``n^1.5``.
     """
 
     def __init__(self, data: np.ndarray, probes: int = 4, n_lists: int | None = None,
