@@ -1060,7 +1060,8 @@ def _keep_best(bd, bi, s, i):
         bi[pos] = i
 
 
-@numba.njit(cache=True, nogil=True)
+# compiled into each scan with the scan's own flags, as when it was part of _ivf_scan
+@numba.njit(cache=True, nogil=True, fastmath=_SAFE_FASTMATH, inline="always")
 def _probe_lists(cdist, c2, n_probe):
     """Which queries probe which list: each query (row of ``cdist``) probes the
     ``n_probe`` lists of smallest ``cdist[q, c] + c2[c]``; returns ``(cnt, qs)``, the
@@ -1289,7 +1290,8 @@ class _IVFIndex:
 
 @numba.njit(cache=True, nogil=True, inline="always")
 def _popcount64(x):
-    """Set bits of a uint64 (the SWAR count; LLVM turns it into one popcnt)."""
+    """Set bits of a uint64 (the SWAR count: LLVM vectorises it over the words; measured
+    as fast here as the popcnt instruction through an intrinsic)."""
     x = x - ((x >> np.uint64(1)) & np.uint64(0x5555555555555555))
     x = (x & np.uint64(0x3333333333333333)) + ((x >> np.uint64(2)) & np.uint64(0x3333333333333333))
     x = (x + (x >> np.uint64(4))) & np.uint64(0x0F0F0F0F0F0F0F0F)
