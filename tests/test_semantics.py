@@ -458,15 +458,35 @@ def test_mute_words_leave_an_unsupported_word_without_meaning():
     assert again.describe(x, w) == wl.describe(x, w)
 
 
+def test_the_em_refinement_keeps_a_junk_word_from_stealing_colours():
+    """The default learner (EM refinement, nothing set aside) on obj79's "black": without
+    the refinement the black made of yellow steals yellow objects; with it they stay
+    yellow, and the learner asks for black examples."""
+    world = _black_print_world()
+    raw = _learner(world, seed=0, refine=None).fit()
+    wl = _learner(world, seed=0).fit()
+    assert wl.set_aside_ == {} and "black" in wl.words_
+    rng = np.random.default_rng(12)
+    said_raw, said = [], []
+    for _ in range(6):
+        x, w = make_object(rng, ["yellow"], impertinent=0)
+        said_raw.append([t for t, _ in raw.describe(x, w)])
+        said.append([t for t, _ in wl.describe(x, w)])
+    assert all(s == ["yellow"] for s in said)
+    assert any("black" in s for s in said_raw)  # what the refinement mends
+    q = [q for q in wl.questions() if q.kind == "unused"]
+    assert [x.words for x in q] == [("black",)]
+
+
 def test_a_rare_word_that_looks_like_another_is_set_aside():
-    """obj79's "black": heard once, its meaning made of yellow, so it is set aside (the
-    default config), never said, asked about, and kept in the observations; a rare word
+    """obj79's "black": heard once, its meaning made of yellow, so it is set aside
+    (``set_aside=2``), never said, asked about, and kept in the observations; a rare word
     with a colour of its own is kept; the thesis config never sets aside."""
     world = _black_print_world()
-    off = _learner(world, seed=0, set_aside=0).fit()
+    off = _learner(world, seed=0, set_aside=0, refine=None).fit()
     assert off.set_aside_ == {} and "black" in off.words_
-    wl = _learner(world, seed=0).fit()
-    assert WordLearner("default")._resolved()["set_aside"] == 2
+    wl = _learner(world, seed=0, set_aside=2).fit()
+    assert WordLearner("default")._resolved()["set_aside"] == 0
     assert WordLearner("thesis")._resolved()["set_aside"] == 0
     assert wl.set_aside_ == {"black": "yellow"}
     assert "black" not in wl.words_ and "black" in wl.heard_
@@ -488,7 +508,7 @@ def test_a_rare_word_that_looks_like_another_is_set_aside():
     assert again.observations_[-1].utterances == ("black", "yellow")
     # a rare word with a meaning of its own stays: "blue" once, beside white
     x, w = make_object(np.random.default_rng(5), ["blue", "white"], impertinent=0)
-    kept = _learner(world + [(x, w, ("blue", "white"))], seed=0).fit()
+    kept = _learner(world + [(x, w, ("blue", "white"))], seed=0, set_aside=2).fit()
     assert "blue" in kept.words_ and "blue" not in kept.set_aside_
     with pytest.raises(ParameterError, match="set_aside"):
         WordLearner(set_aside=-1).observe([[1.0, 2.0, 3.0]], ["red"]).fit()

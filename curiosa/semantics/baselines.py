@@ -1,6 +1,6 @@
 """Baselines a user might try instead of evolving beliefs (issue 5), on the same features.
 
-Both describe a subject the way :class:`~.learner.WordLearner` does (each feature gets at
+All describe a subject the way :class:`~.learner.WordLearner` does (each feature gets at
 most one word; a word is said when its features cover at least its learned share of the
 subject's area, thresholds fitted on the training observations), so only the way
 features are linked to words differs.
@@ -12,16 +12,20 @@ features are linked to words differs.
 - :class:`CentroidBaseline` — nearest centroid per word: the centroid of a word is the
   area-weighted mean of every feature observed with it; each feature takes the nearest
   centroid.
+- :class:`MixtureBaseline` — a Gaussian mixture with one component per word, fitted by
+  EM over every feature, each shared among the words said with it (multiple-instance
+  learning): the default learner's refinement (``refine="em"``) started from a uniform
+  belief instead of the GA's, so it shows what the GA itself brings.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from .classifier import GaussianWords
+from .classifier import GaussianWords, mixture_words
 from .core import Corpus, Observation, check_features, check_words, view_weights
 
-__all__ = ["CooccurrenceBaseline", "CentroidBaseline"]
+__all__ = ["CooccurrenceBaseline", "CentroidBaseline", "MixtureBaseline"]
 
 
 def _describe_with(clf: GaussianWords, lab: np.ndarray, w: np.ndarray, words) -> list:
@@ -131,6 +135,33 @@ class CentroidBaseline(_Base):
         X = np.asarray(X, dtype=float)
         d = np.linalg.norm(X[:, None, :] - self.centroids_[None], axis=2)
         return np.argmin(d, axis=1)
+
+
+class MixtureBaseline(_Base):
+    """One Gaussian per word fitted by EM over every feature of the tagged observations
+    (:func:`~.classifier.mixture_words`, uniform start), no belief search.
+
+    Parameters
+    ----------
+    shrink : float
+        Ridge as a fraction of the features' mean variance (as the learner's).
+    """
+
+    def __init__(
+        self, shrink: float = 0.2, seed: int = 0, views: str = "pool", log_margin: bool = True
+    ) -> None:
+        super().__init__(seed, views, log_margin)
+        self.shrink = shrink
+
+    def fit(self):
+        c = Corpus(self.observations_)
+        self.words_ = c.words
+        self.model_ = mixture_words(c.X, c.allowed, c.w, shrink=self.shrink, reject=None)
+        self._fit_thresholds(c)
+        return self
+
+    def _label(self, X):
+        return self.model_.predict(np.asarray(X, dtype=float))[0]
 
 
 # Hand-made CIELAB prototypes of the seven colour words (not learned; for the oracle).

@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .baselines import CentroidBaseline, CooccurrenceBaseline, PrototypeOracle
+from .baselines import CentroidBaseline, CooccurrenceBaseline, MixtureBaseline, PrototypeOracle
 from .coil import COIL_FEATURES, default_coil_dir, feature_space, object_features
 from .experiments import CoilData, cross_validate, learning_curve, plot_learning_curve, wcs_chart
 from .learner import LEARNER_CONFIGS, WordLearner
@@ -47,6 +47,11 @@ TARGETS = {
 
 # Mute words (off in both configs, measured no better): the scoring table's variant.
 MUTE = dict(support=1, useful=0.5)
+
+# Row names of the main table used elsewhere in the report.
+DEFAULT = "learner (default)"
+NO_EM = "learner (default without the EM refinement)"
+MIXTURE = "mixture by EM, no GA (the refinement from a uniform start)"
 
 
 def _learner(config: str = "default", **kw) -> Callable[[int], WordLearner]:
@@ -119,10 +124,12 @@ def run(
         rule = LEARNER_CONFIGS["default"]["views"]
         fs = COIL_FEATURES["default"]
         models = {
-            "learner (default)": lambda: _learner("default")(0),
+            DEFAULT: lambda: _learner("default")(0),
+            NO_EM: lambda: _learner("default", refine=None)(0),
             "learner (thesis)": lambda: _learner("thesis")(0),
             "co-occurrence counting": lambda: CooccurrenceBaseline(views=rule),
             "nearest centroid": lambda: CentroidBaseline(views=rule),
+            MIXTURE: lambda: MixtureBaseline(views=rule),
         }
         models["hand-made belief (oracle, not a learner)"] = lambda: PrototypeOracle(
             views=rule, space=lambda lab: feature_space(lab, fs["space"], fs["k_l"])
@@ -164,12 +171,28 @@ def run(
             "shading-normalised, majority of views": (data, dict(views="majority")),
             "shading-normalised, learned fraction of views": (data, dict(views="learned")),
         }
-        default_row = cv["colour"]["learner (default)"]
+        default_row = cv["colour"][DEFAULT]
         res["ablation"] = _colour_variants(
             ablation, default_row, folds, repeats, log, "features", 50
         )
+        # The ridge of the EM refinement (shrink, a fraction of the features' variance).
+        ridge = {}
+        for sh in (0.0, 0.1, 0.2, 0.3):
+            row = {}
+            for task in ("colour", "temperature"):
+                if sh == LEARNER_CONFIGS["default"]["shrink"]:
+                    r = cv[task][DEFAULT]
+                else:
+                    r = cross_validate(lambda sh=sh: WordLearner(seed=0, shrink=sh), data,
+                                       task, folds, repeats)
+                    log(f"ridge: shrink = {sh:.1f} {task:11s} {100 * r['exact']:.1f} %")
+                row[task] = {"exact": r["exact"], "exact_sd": r["exact_sd"]}
+            ridge[f"{sh:.1f}"] = row
+        res["ridge"] = ridge
         # How the GA scores a belief (issue 5: the evolved beliefs overfit the training
-        # tags): the default row is the main table's; GA seeds 1 and 2 show the spread.
+        # tags), the beliefs described as they are (no EM refinement, which would wash
+        # out what the fitness chose): the default row is the main table's no-EM row;
+        # GA seeds 1 and 2 show the spread.
         scoring = {
             "training observations, arithmetic margin (thesis fitness)": dict(
                 score="train", log_margin=False),
@@ -181,18 +204,21 @@ def run(
             "default + mute words (support = 1, useful = 0.5)": dict(**MUTE),
             "default + mute words by support only (support = 1)": dict(support=1),
             "default + mute words by useful area only (useful = 0.5)": dict(useful=0.5),
-            "default without setting rare look-alike words aside (set_aside = 0)": dict(
-                set_aside=0),
+            "default + setting rare look-alike words aside (set_aside = 2, sessions 10-12)":
+                dict(set_aside=2),
         }
         sco = _colour_variants(
-            {name: (data, kw) for name, kw in scoring.items()},
-            default_row, folds, repeats, log, "scoring", 60,
+            {name: (data, {**kw, "refine": None}) for name, kw in scoring.items()},
+            cv["colour"][NO_EM], folds, repeats, log, "scoring", 60,
         )
         if not quick:
             for s in (1, 2):
-                for name, kw in (("thesis fitness", dict(score="train", log_margin=False)),
-                                 ("default", dict()),
-                                 ("default, set_aside = 0", dict(set_aside=0))):
+                for name, kw in (("thesis fitness",
+                                  dict(score="train", log_margin=False, refine=None)),
+                                 ("default without EM", dict(refine=None)),
+                                 ("default without EM, set_aside = 2",
+                                  dict(set_aside=2, refine=None)),
+                                 ("default (with EM)", dict())):
                     r = cross_validate(lambda kw=kw, s=s: WordLearner(seed=s, **kw), data,
                                        "colour", folds, repeats)
                     sco[f"{name}, GA seed {s}"] = {"exact": r["exact"],
@@ -201,8 +227,12 @@ def run(
         res["scoring"] = sco
         curves = {}
         for name, mk in {
-            "learner (default)": _learner("default"),
-            "learner (default, set_aside = 0)": _learner("default", set_aside=0),
+            DEFAULT: _learner("default"),
+            "learner (default, set_aside = 2)": _learner("default", set_aside=2),
+            NO_EM: _learner("default", refine=None),
+            "learner (default without EM, set_aside = 2: sessions 10-12)": _learner(
+                "default", refine=None, set_aside=2),
+            MIXTURE: lambda seed=0: MixtureBaseline(),
             "nearest centroid": lambda seed=0: CentroidBaseline(),
         }.items():
             curves[name] = learning_curve(mk, data, exposures, runs)
@@ -228,7 +258,8 @@ def run(
                             "evaluations": wl.evaluations_}
             log(f"fit {task} on {len(data.objects)} objects: {best:.2f} s (one core)")
         for name, mk in (("co-occurrence counting", CooccurrenceBaseline),
-                         ("nearest centroid", CentroidBaseline)):
+                         ("nearest centroid", CentroidBaseline),
+                         ("mixture by EM, no GA", MixtureBaseline)):
             m = mk()
             for o in data.objects:
                 x, w = data.features[o.number]
@@ -363,8 +394,29 @@ def markdown(res: dict) -> str:
               "| features, rule | exact |", "| --- | --- |"]
         for name, r in res["ablation"].items():
             L.append(f"| {name} | {_pct(r['exact'])} ± {100 * r['exact_sd']:.1f} |")
+    if res.get("ridge"):
+        L += ["", "## The EM refinement of the default learner", "",
+              "After the GA, the default learner refines its word models by "
+              "expectation-maximisation over every feature of the tagged observations, "
+              "each shared among the words said with it, starting from the GA's belief "
+              "(`refine=\"em\"`, `curiosa.semantics.mixture_words`): full-covariance "
+              "Gaussians, priors by weight, a ridge of `shrink` times the features' mean "
+              "variance added to every covariance; the share thresholds are learned again "
+              "from the refined descriptions. The belief leaves out the features it does "
+              "not assign and fits narrow Gaussians to the few features of one object; the "
+              "refined words use every feature and are broad. The main table's "
+              f"\"{MIXTURE}\" row runs the same EM from a uniform start, without the GA. "
+              "Cross-validation as above, by ridge:", "",
+              "| shrink | colour words | warm / cool / neutral |", "| --- | --- | --- |"]
+        for name, r in res["ridge"].items():
+            L.append(f"| {name} | {_pct(r['colour']['exact'])} ± "
+                     f"{100 * r['colour']['exact_sd']:.1f} | "
+                     f"{_pct(r['temperature']['exact'])} ± "
+                     f"{100 * r['temperature']['exact_sd']:.1f} |")
     if res.get("scoring"):
         L += ["", "## How a belief is scored (default learner, GA fitness)", "",
+              "The GA's beliefs described as they are, without the EM refinement (which "
+              "would wash out what the fitness chose), except where a row says so.", "",
               "Thesis fitness: the classifier fitted on a belief describes the observations "
               "it was fitted on. Held-out: each training observation is described by the "
               "classifier fitted without its own features (closed form, same cost), and "
@@ -378,8 +430,9 @@ def markdown(res: dict) -> str:
               "it, names nothing: its features go to the next most probable word (a "
               "\"black\" learned from the yellow of obj79 no longer steals the yellow of "
               "new objects; a \"gray\" learned from shaded white no longer steals white) "
-              "and the learner asks for more examples instead. Set aside (default, "
-              "`set_aside` = 2): a word heard on at most two training observations whose "
+              "and the learner asks for more examples instead. Set aside (`set_aside` = 2, "
+              "the default of sessions 10-12, off since the EM refinement): a word heard "
+              "on at most two training observations whose "
               "meaning lies within a Bhattacharyya distance of 3 of a word heard at least "
               "twice as often is left out and the search run again without it, so its "
               "features go to the words that explain them elsewhere. Colour words, "
@@ -419,9 +472,9 @@ def markdown(res: dict) -> str:
     for k, v in res["wcs"].items():
         L.append(f"- {k}: " + ", ".join(f"{a} {b}" for a, b in sorted(v.items())))
     L += ["", "## Targets", "", "| target | reached | goal |", "| --- | --- | --- |"]
-    d = cv["colour"]["learner (default)"]["exact"]
-    c = res["curve"]["learner (default)"]["mean"]
-    tmp = cv["temperature"]["learner (default)"]["exact"]
+    d = cv["colour"][DEFAULT]["exact"]
+    c = res["curve"][DEFAULT]["mean"]
+    tmp = cv["temperature"][DEFAULT]["exact"]
     rows = [
         ("colour exact-set", d, TARGETS["colour_exact"]),
         ("after 1 exposure", c[0], TARGETS["curve_1"]),
@@ -438,7 +491,7 @@ def markdown(res: dict) -> str:
                  f"{' '.join(u['temperature'])} |")
     L += ["", "## What the learner would ask", ""]
     L += [f"- {q}" for q in res["questions"]] or ["- nothing"]
-    errs = cv["colour"]["learner (default)"]["errors"]
+    errs = cv["colour"][DEFAULT]["errors"]
     L += ["", "## Cross-validation errors of the default learner (first repeat)", "",
           "| object | tags | said |", "| --- | --- | --- |"]
     L += [f"| {o} | {' '.join(t)} | {' '.join(s) or '(nothing)'} |" for o, t, s in errs]

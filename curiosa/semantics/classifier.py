@@ -18,6 +18,14 @@ How impertinent features are kept from producing words (the thesis is silent; sp
 With ``reject=None`` and ``min_share=0`` every feature names its most probable word, the
 literal reading of the thesis.
 
+**EM refinement** (:meth:`GaussianWords.fit_em`, :func:`mixture_words`; the default
+learner's ``refine="em"``): the word Gaussians are re-estimated from *every* feature of
+the tagged observations, each shared among the words said with it in proportion to its
+posterior (expectation-maximisation, multiple-instance learning), starting from a belief.
+A belief leaves out the features it does not assign, and a word learned from the few
+features of one object is narrow; the refined words use every feature, and a ``ridge``
+added to each covariance keeps them broad.
+
 **Views** (``views``): a subject seen from several sides (the COIL objects are shown at
 several turntable angles, and the tutor named what he saw in views 0°, 120°, 240°) has
 per-view weights ``(n, g)``. ``"pool"`` adds the views up (one share per word over all
@@ -34,7 +42,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.stats import chi2
 
-__all__ = ["GaussianWords", "KernelWords", "VIEW_FRACTIONS"]
+__all__ = ["GaussianWords", "KernelWords", "VIEW_FRACTIONS", "mixture_words"]
 
 # Candidate fractions of views for views="learned" (any view = 0.0 -> one view).
 VIEW_FRACTIONS = (0.0, 0.25, 1 / 3, 0.5, 2 / 3, 0.75, 1.0)
@@ -77,6 +85,11 @@ class GaussianWords:
         along the principal axes). A word whose examples lie along a line through
         several colour regions ("cool": greens and blues) is then an elongated ellipse
         instead of an axis-aligned box that also covers the region between them.
+    ridge : float
+        Added to every variance (every eigenvalue with a full covariance) before the
+        floor, in feature units squared: shrinkage towards a broad isotropic Gaussian,
+        so that a word's model does not shrink onto the few examples of one object
+        (:meth:`fit_em`, the default learner's refinement, sets it from the data).
     """
 
     var_floor: float = 16.0
@@ -89,6 +102,7 @@ class GaussianWords:
     log_margin: bool = False
     held_out_fallback: bool = True
     covariance: str = "diag"
+    ridge: float = 0.0
 
     def __post_init__(self) -> None:
         if self.explain_away and self.views != "pool":
@@ -120,16 +134,27 @@ class GaussianWords:
             m2 = np.bincount(lk, ws * xs[:, j] ** 2, minlength=n_words) / safe
             means[:, j] = m
             var[:, j] = np.maximum(m2 - m * m, 0.0)
-        self.means_ = means
-        self.vars_ = np.maximum(var, self.var_floor)
-        self.present_ = present
-        self.n_words_ = n_words
+        cov = None
         if self.covariance == "full":
             cov = np.empty((n_words, d, d))
             for i in range(d):
                 for j in range(i, d):
                     m2 = np.bincount(lk, ws * xs[:, i] * xs[:, j], minlength=n_words) / safe
                     cov[:, i, j] = cov[:, j, i] = m2 - means[:, i] * means[:, j]
+        return self._set_moments(means, var, cov, sw)
+
+    def _set_moments(self, means: np.ndarray, var: np.ndarray, cov: np.ndarray | None,
+                     sw: np.ndarray) -> GaussianWords:
+        """Store each word's mean, (floored, ridged) variance or covariance and prior
+        from its examples' weighted moments; ``sw`` (K,) is each word's example weight."""
+        n_words, d = means.shape
+        present = sw > 0
+        self.means_ = means
+        self.vars_ = np.maximum(var + self.ridge, self.var_floor)
+        self.present_ = present
+        self.n_words_ = n_words
+        if self.covariance == "full":
+            cov = cov.copy()
             cov[~present] = np.eye(d) * self.var_floor
             self._set_cov(cov)
         if self.prior == "weight":
@@ -138,6 +163,71 @@ class GaussianWords:
         else:
             self.log_prior_ = np.zeros(n_words)
         self._thr = None if self.reject is None else float(chi2.ppf(self.reject, d))
+        return self
+
+    def fit_soft(self, X: np.ndarray, resp: np.ndarray, w: np.ndarray | None = None):
+        """Estimate each word's Gaussian from *soft* examples: feature i counts for word k
+        with weight ``w[i] * resp[i, k]`` (``resp`` (N, K), rows summing to 1 or 0)."""
+        X = np.asarray(X, dtype=float)
+        r = np.asarray(resp, dtype=float)
+        w = np.ones(len(X)) if w is None else np.asarray(w, dtype=float)
+        rw = r * w[:, None]
+        sw = rw.sum(axis=0)
+        safe = np.where(sw > 0, sw, 1.0)
+        means = (rw.T @ X) / safe[:, None]
+        second = np.einsum("nk,ni,nj->kij", rw, X, X) / safe[:, None, None]
+        cov = second - means[:, :, None] * means[:, None, :]
+        var = np.maximum(np.einsum("kii->ki", cov), 0.0)
+        return self._set_moments(means, var, cov if self.covariance == "full" else None, sw)
+
+    def fit_em(
+        self, X: np.ndarray, allowed: np.ndarray, w: np.ndarray | None = None,
+        labels: np.ndarray | None = None, iters: int = 40, tol: float = 1e-6,
+    ) -> GaussianWords:
+        """Fit the word Gaussians by expectation-maximisation over *every* feature, each
+        shared among the words it may name (multiple-instance learning).
+
+        Parameters
+        ----------
+        X : (N, d) features; allowed : (N, K) bool, the words said with each feature
+            (a row without any word takes no part); w : (N,) weights (area);
+        labels : (N,) int, optional
+            A starting belief: feature i belongs to word ``labels[i]`` (-1: to all its
+            allowed words equally). None: every feature to its allowed words equally.
+        iters : int
+            At most this many E-M rounds; stops when no responsibility moves more than
+            ``tol``.
+
+        Returns
+        -------
+        self, with ``resp_`` (N, K) the final responsibilities and ``em_iters_``.
+        """
+        X = np.asarray(X, dtype=float)
+        allowed = np.asarray(allowed, dtype=bool)
+        n, k = allowed.shape
+        resp = allowed / np.maximum(allowed.sum(axis=1, keepdims=True), 1)
+        if labels is not None:
+            lab = np.asarray(labels)
+            held = np.flatnonzero(lab >= 0)
+            resp[held] = 0.0
+            resp[held, lab[held]] = 1.0
+        done = 0
+        for done in range(1, iters + 1):  # noqa: B007 - em_iters_ reports it
+            self.fit_soft(X, resp, w)
+            ll = self._scores(X)[0]
+            ll[~allowed] = -np.inf
+            top = ll.max(axis=1, keepdims=True)
+            ok = np.isfinite(top[:, 0])
+            new = np.zeros_like(resp)
+            new[ok] = np.exp(ll[ok] - top[ok])
+            new /= np.maximum(new.sum(axis=1, keepdims=True), 1e-300)
+            moved = float(np.max(np.abs(new - resp))) if n else 0.0
+            resp = new
+            if moved < tol:
+                break
+        self.fit_soft(X, resp, w)
+        self.resp_ = resp
+        self.em_iters_ = done
         return self
 
     @staticmethod
@@ -150,7 +240,9 @@ class GaussianWords:
         return (vec * ev[..., None, :]) @ vt, (vec / ev[..., None, :]) @ vt, np.sum(
             np.log(ev), axis=-1)
 
-    def _set_cov(self, cov: np.ndarray) -> None:
+    def _set_cov(self, cov: np.ndarray, ridge: bool = True) -> None:
+        if ridge and self.ridge:
+            cov = cov + self.ridge * np.eye(cov.shape[-1])
         self.covs_, self.precs_, self.logdets_ = self._floored(cov, self.var_floor)
         self.vars_ = np.einsum("kii->ki", self.covs_).copy()
 
@@ -244,10 +336,11 @@ class GaussianWords:
         mean = h1 / safe
         if full:
             cov = h2 / safe[..., None] - mean[..., :, None] * mean[..., None, :]
+            cov = cov + self.ridge * np.eye(d)
             cov[~present] = np.eye(d) * self.var_floor
             _, prec, logdet = self._floored(cov, self.var_floor)
         else:
-            var = np.maximum(h2 / safe - mean * mean, self.var_floor)
+            var = np.maximum(h2 / safe - mean * mean + self.ridge, self.var_floor)
         if self.prior == "weight":
             p = np.where(present, h0, 0.0)
             logp = np.log(np.maximum(p / np.maximum(p.sum(axis=1, keepdims=True), 1e-300),
@@ -468,6 +561,7 @@ class GaussianWords:
             "log_margin": self.log_margin,
             "held_out_fallback": self.held_out_fallback,
             "covariance": self.covariance,
+            "ridge": self.ridge,
             "covs": self.covs_.tolist() if self.covariance == "full" else None,
             "fractions": None
             if getattr(self, "fractions_", None) is None
@@ -486,12 +580,17 @@ class GaussianWords:
         c = cls(d["var_floor"], d["reject"], d["min_share"], d["prior"], d.get("learn", False),
                 d.get("views", "pool"), d.get("explain_away", False),
                 d.get("log_margin", False), d.get("held_out_fallback", True),
-                d.get("covariance", "diag"))
+                d.get("covariance", "diag"), d.get("ridge", 0.0))
         c.means_ = np.array(d["means"], dtype=float).reshape(len(d["present"]), -1)
         c.vars_ = np.array(d["vars"], dtype=float).reshape(c.means_.shape)
         if c.covariance == "full":
             k, dim = c.means_.shape
-            c._set_cov(np.array(d["covs"], dtype=float).reshape(k, dim, dim))
+            # the saved covariances are already ridged and floored: keep them as saved
+            # (a second eigendecomposition would move their last bits)
+            covs = np.array(d["covs"], dtype=float).reshape(k, dim, dim)
+            c._set_cov(covs, ridge=False)
+            c.covs_ = covs
+            c.vars_ = np.array(d["vars"], dtype=float).reshape(c.means_.shape)
         c.present_ = np.array(d["present"], dtype=bool)
         c.log_prior_ = np.array(d["log_prior"], dtype=float)
         c.n_words_ = len(c.present_)
@@ -609,6 +708,29 @@ class KernelWords(GaussianWords):
         c.sample_labels_ = np.array(d["sample_labels"], dtype=np.int64)
         c.sample_w_ = np.array(d["sample_w"], dtype=float)
         return c
+
+
+def mixture_words(
+    X: np.ndarray, allowed: np.ndarray, w: np.ndarray, labels: np.ndarray | None = None,
+    *, shrink: float = 0.2, iters: int = 40, **params,
+) -> GaussianWords:
+    """Word Gaussians fitted by EM over every feature (:meth:`GaussianWords.fit_em`):
+    full covariances, priors by weight, and a ridge of ``shrink`` times the mean
+    variance of the features that may name a word (scale-free: about 100 ΔE² for the
+    COIL colour features). ``labels`` is the starting belief (None: a uniform start);
+    ``params`` are the other :class:`GaussianWords` parameters (thresholds, views ...).
+    """
+    X = np.asarray(X, dtype=float)
+    w = np.asarray(w, dtype=float)
+    some = np.asarray(allowed, dtype=bool).any(axis=1)
+    xt, wt = X[some], w[some]
+    scale = 0.0
+    if wt.sum() > 0:
+        mean = (wt[:, None] * xt).sum(axis=0) / wt.sum()
+        scale = float(np.mean((wt[:, None] * (xt - mean) ** 2).sum(axis=0) / wt.sum()))
+    clf = GaussianWords(**{**params, "prior": "weight", "covariance": "full",
+                           "ridge": shrink * scale})
+    return clf.fit_em(X, allowed, w, labels=labels, iters=iters)
 
 
 def classifier_from_dict(d: dict) -> GaussianWords:

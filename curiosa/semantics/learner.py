@@ -19,14 +19,19 @@ Two configurations (spec §11):
   ``log_margin``); singleton utterance sets count as disambiguating; a belief is scored
   on *held-out* descriptions (``score="held_out"``: every training observation described
   by the classifier fitted without its own features, thresholds learned from those), so
-  the GA prefers meanings that carry over to new objects. The reject option, a
+  the GA prefers meanings that carry over to new objects; after the search the word
+  models are refined by EM over every feature, each shared among the words said with it,
+  starting from the best belief (``refine="em"``: full-covariance Gaussians, priors by
+  weight, a ridge of ``shrink`` = 0.2 of the features' variance; COIL-100 colour words
+  58 -> 67 %, warm / cool / neutral 62 -> 73 %, 10 x 5-fold CV). The reject option, a
   kernel-density classifier, per-view description rules, a consistency term in the
   fitness, description by elimination and mute words are available (``reject``,
   ``classifier="kernel"``, ``views="majority"`` / ``"learned"``, ``consistency``,
   ``explain_away``, ``support`` / ``useful``) but measured no better on COIL-100 (see
-  ``bench/results/semantics.md``, ``curiosa bench semantics``). A word heard on at most
-  two observations whose meaning overlaps that of a word heard at least twice as often
-  is set aside and the search run again without it (``set_aside``, ``set_aside_``).
+  ``bench/results/semantics.md``, ``curiosa bench semantics``), and so is setting aside
+  a word heard on at most two observations whose meaning overlaps that of a word heard
+  at least twice as often, the search then run again without it (``set_aside``,
+  ``set_aside_``; on by default in sessions 10-12, off since the EM refinement).
 
 Warm / cool / neutral (issue 5, measured with scratch scripts, 5 x 5-fold CV, not part
 of the bench): a word covering several colour regions is one diagonal Gaussian, and the
@@ -58,7 +63,7 @@ import numpy as np
 from ..errors import ParameterError
 from ..evolution import GAConfig, Generation, evolve
 from .beliefs import BeliefProblem
-from .classifier import GaussianWords, KernelWords, classifier_from_dict
+from .classifier import GaussianWords, KernelWords, classifier_from_dict, mixture_words
 from .core import (
     Belief,
     Corpus,
@@ -97,6 +102,8 @@ LEARNER_CONFIGS: dict[str, dict] = {
         covariance="diag",
         set_aside=0,
         aside_overlap=3.0,
+        refine=None,
+        shrink=0.2,
     ),
     "default": dict(
         proximity=20.0,
@@ -117,10 +124,16 @@ LEARNER_CONFIGS: dict[str, dict] = {
         support=0,
         useful=0.0,
         covariance="diag",
-        set_aside=2,
+        set_aside=0,
         aside_overlap=3.0,
+        refine="em",
+        shrink=0.2,
     ),
 }
+
+# At most this many E-M rounds refine the word models (refine="em"); on COIL-100 they
+# settle in 5-40 and 5 already give the same accuracy.
+EM_ITERS = 40
 
 # A rare word is set aside when its meaning overlaps that of a word heard at least this
 # many times as often (``set_aside``): the common word's meaning is the better supported.
@@ -244,8 +257,11 @@ class WordLearner:
         word heard at least twice as often (Bhattacharyya distance of their Gaussians
         below ``aside_overlap``) are *set aside*: the search is run again without them,
         so their features go to the words that explain them elsewhere, they are never
-        said, and :meth:`questions` asks for more examples (``set_aside_``). 2 in the
-        default config, 0 (off) in the thesis one. Why: "black" and "gray" each tag two
+        said, and :meth:`questions` asks for more examples (``set_aside_``). Off (0) in
+        both configs since the EM refinement (``refine``), which does its job: a junk
+        "black" no longer steals yellow (tested), and with the refinement setting words
+        aside lowers the learning curve (``bench/results/semantics.md``). It was 2 in the
+        default config before (sessions 10-12). Why it was made: "black" and "gray" each tag two
         COIL objects whose black or grey no segment shows, so they take a piece of the
         colour said with them (obj79's yellow, obj29's golden metal) and then steal it
         on new objects. 5 x 5-fold CV on the 38 COIL objects: see
@@ -253,6 +269,26 @@ class WordLearner:
         the others, is kept.
     aside_overlap : float
         Bhattacharyya distance under which two words' meanings overlap (3.0).
+    refine : {None, "em"}
+        What follows the search. None (thesis): the classifier fitted on the best
+        belief describes. ``"em"`` (default): the word models are refined by
+        expectation-maximisation over *every* feature of the tagged observations, each
+        shared among the words said with it, starting from the best belief
+        (:meth:`~.classifier.GaussianWords.fit_em`); the refined words are full-covariance
+        Gaussians with priors by weight and the ``shrink`` ridge, and the share
+        thresholds are learned again from their descriptions. Why: the belief leaves
+        out the features it does not assign and its Gaussians are narrow, fitted to the
+        few features of one object; the refined words use every feature and are broad.
+        ``bench/results/semantics.md`` has the figures (colour and warm / cool / neutral
+        cross-validation, learning curve) and the ablation (diagonal covariance, equal
+        priors, no ridge, a uniform start without the GA). It needs the Gaussian
+        classifier and the plain description rule: choosing ``classifier="kernel"``,
+        ``explain_away``, ``support`` or ``useful`` turns the config's refinement off
+        (asking for ``refine="em"`` with them is an error).
+    shrink : float
+        Ridge of the refined word models, as a fraction of the mean variance of all the
+        features (so it does not depend on the feature units): 0.2, about 100 ΔE² for
+        the COIL colour features.
     uncertain : float
         Posterior below which a feature is "uncertain" (robot-to-human questions, §4.4).
     seed : int
@@ -299,6 +335,8 @@ class WordLearner:
         covariance: str | None = None,
         set_aside: int | None = None,
         aside_overlap: float | None = None,
+        refine: str | None = "config",
+        shrink: float | None = None,
         uncertain: float = 0.6,
         seed: int = 0,
     ) -> None:
@@ -330,6 +368,8 @@ class WordLearner:
         self.covariance = covariance
         self.set_aside = set_aside
         self.aside_overlap = aside_overlap
+        self.refine = refine
+        self.shrink = shrink
         self.uncertain = uncertain
         self.seed = seed
         self.observations_: list[Observation] = []
@@ -342,7 +382,7 @@ class WordLearner:
             "reject", "min_share", "var_floor", "singletons", "learn_thresholds", "shared_pool",
             "classifier", "bandwidth", "views", "score", "consistency", "explain_away",
             "log_margin", "support", "useful", "covariance", "set_aside", "aside_overlap",
-            "uncertain", "seed",
+            "refine", "shrink", "uncertain", "seed",
         ]
         return {k: getattr(self, k) for k in keys}
 
@@ -356,11 +396,11 @@ class WordLearner:
             "seed_weighted", "min_share", "var_floor", "singletons", "learn_thresholds",
             "shared_pool", "classifier", "bandwidth", "views", "score",
             "consistency", "explain_away", "log_margin", "support", "useful", "covariance",
-            "set_aside", "aside_overlap",
+            "set_aside", "aside_overlap", "shrink",
         ):
             if getattr(self, k) is not None:
                 p[k] = getattr(self, k)
-        for k in ("proximity", "reject"):
+        for k in ("proximity", "reject", "refine"):
             if getattr(self, k) != "config":
                 p[k] = getattr(self, k)
         if p["reject"] is not None and not 0.0 < p["reject"] < 1.0:
@@ -393,6 +433,23 @@ class WordLearner:
             raise ParameterError(f"set_aside must be an integer >= 0, got {sa!r}")
         if not p["aside_overlap"] > 0:
             raise ParameterError(f"aside_overlap must be > 0, got {p['aside_overlap']!r}")
+        if p["refine"] not in (None, "em"):
+            raise ParameterError(f"refine must be None or 'em', got {p['refine']!r}")
+        if p["refine"] == "em":
+            clash = [k for k, off in (("classifier", p["classifier"] == "gaussian"),
+                                      ("explain_away", not p["explain_away"]),
+                                      ("support", not p["support"]),
+                                      ("useful", not p["useful"])) if not off]
+            if clash and self.refine == "config":
+                # the config's refinement gives way to an option chosen explicitly
+                p["refine"] = None
+            elif clash:
+                raise ParameterError(
+                    f"refine='em' works with the Gaussian classifier and its plain "
+                    f"description rule; set refine=None to use {', '.join(clash)}")
+        sh = p["shrink"]
+        if isinstance(sh, bool) or not isinstance(sh, (int, float)) or not sh >= 0:
+            raise ParameterError(f"shrink must be a number >= 0, got {sh!r}")
         if p["proximity"] is not None and p["proximity"] <= 0:
             raise ParameterError(f"proximity must be > 0 or None, got {p['proximity']!r}")
         return p
@@ -469,6 +526,8 @@ class WordLearner:
             res2.evaluations += res.evaluations
             res = res2
         said, fitted = problem.describe_all(best)
+        if p["refine"] == "em":
+            said, fitted = self._refine_em(p, corpus, best)
         self.words_ = list(corpus.words)
         self.set_aside_ = aside
         self.assignment_ = best
@@ -538,6 +597,23 @@ class WordLearner:
                 j = np.flatnonzero(near)
                 out[w] = corpus.words[int(j[np.argmin(dist[k, j])])]
         return out
+
+    @staticmethod
+    def _refine_em(p: dict, corpus: Corpus, best: np.ndarray):
+        """The word models refined by EM from the belief ``best`` (``refine="em"``): the
+        classifier and the words it says about every observation (Q, K)."""
+        clf = mixture_words(
+            corpus.X, corpus.allowed, corpus.w, labels=best, shrink=p["shrink"],
+            iters=EM_ITERS, var_floor=p["var_floor"], reject=p["reject"],
+            min_share=p["min_share"], learn_thresholds=p["learn_thresholds"],
+            views=p["views"], log_margin=p["log_margin"],
+        )
+        lab, _ = clf.predict(corpus.X)
+        q_n = len(corpus.observations)
+        sh = clf.describe_shares(lab, corpus.wv, corpus.obs, q_n)
+        if clf.learn_thresholds:
+            clf.fit_thresholds(sh[corpus.tagged], corpus.U[corpus.tagged])
+        return clf.said(sh), clf
 
     @staticmethod
     def _carry_over(prev, prev_words, corpus: Corpus, problem: BeliefProblem) -> np.ndarray:

@@ -254,8 +254,14 @@ class MultiSensorLearner:
         self.sensors = dict(sensors)
         self.population = population
         self.generations = generations
+        # refine=None: the EM refinement of the default learner broadens every word's
+        # model, so a word given the wrong sensor is still fitted and said, and the
+        # co-evolution loses what tells sensors apart (20 generated scenes: 77 % of
+        # words on the right sensor with it, 100 % without); without the refinement,
+        # rare look-alike words are set aside as in the default of sessions 10-12
         self.inner = dict(
-            inner or {"population": 12, "generations": 10, "patience": 4, "reject": 0.99}
+            inner or {"population": 12, "generations": 10, "patience": 4, "reject": 0.99,
+                      "refine": None, "set_aside": 2}
         )
         self.temperature = temperature
         self.seed = seed
