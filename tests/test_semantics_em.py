@@ -131,3 +131,21 @@ def test_refinement_beats_the_bare_belief_on_real_coil_objects():
     # measured 65.8 / 60.5 / 68.4 % (one 5-fold split)
     assert acc["em"] > acc["none"] + 0.02
     assert acc["mixture"] > acc["none"]
+
+
+def test_em_input_errors_name_the_problem():
+    c = _corpus(make_world(7, 10))
+    with pytest.raises(ParameterError, match="features"):
+        mixture_words(c.X[:, :, None], c.allowed, c.w)
+    with pytest.raises(ParameterError, match="allowed"):
+        mixture_words(c.X, c.allowed[:-1], c.w)
+    with pytest.raises(ParameterError, match="allowed"):
+        mixture_words(c.X, c.allowed.astype(int), c.w)
+    with pytest.raises(ParameterError, match="weights"):
+        mixture_words(c.X, c.allowed, -c.w)
+    with pytest.raises(ParameterError, match="labels"):
+        mixture_words(c.X, c.allowed, c.w, labels=np.full(len(c.X), c.n_words))
+    with pytest.raises(ParameterError, match="shrink"):
+        mixture_words(c.X, c.allowed, c.w, shrink=-1.0)
+    with pytest.raises(ParameterError, match="iters"):
+        GaussianWords().fit_em(c.X, c.allowed, c.w, iters=0)

@@ -42,6 +42,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.stats import chi2
 
+from ..errors import ParameterError
+
 __all__ = ["GaussianWords", "KernelWords", "VIEW_FRACTIONS", "mixture_words"]
 
 # Candidate fractions of views for views="learned" (any view = 0.0 -> one view).
@@ -202,12 +204,12 @@ class GaussianWords:
         -------
         self, with ``resp_`` (N, K) the final responsibilities and ``em_iters_``.
         """
-        X = np.asarray(X, dtype=float)
-        allowed = np.asarray(allowed, dtype=bool)
+        X, allowed, w, lab = _check_em_input(X, allowed, w, labels)
         n, k = allowed.shape
+        if isinstance(iters, bool) or not isinstance(iters, (int, np.integer)) or iters < 1:
+            raise ParameterError(f"iters must be an integer >= 1, got {iters!r}")
         resp = allowed / np.maximum(allowed.sum(axis=1, keepdims=True), 1)
-        if labels is not None:
-            lab = np.asarray(labels)
+        if lab is not None:
             held = np.flatnonzero(lab >= 0)
             resp[held] = 0.0
             resp[held, lab[held]] = 1.0
@@ -710,6 +712,35 @@ class KernelWords(GaussianWords):
         return c
 
 
+def _check_em_input(X, allowed, w, labels):
+    """The inputs of :meth:`GaussianWords.fit_em` as arrays, or a ParameterError naming
+    what is wrong with them."""
+    X = np.asarray(X, dtype=float)
+    if X.ndim != 2 or not np.all(np.isfinite(X)):
+        raise ParameterError(f"features must be a finite (N, d) array, got shape {X.shape}")
+    allowed = np.asarray(allowed)
+    if allowed.ndim != 2 or allowed.shape[0] != len(X) or allowed.dtype != bool:
+        raise ParameterError(
+            f"allowed must be a boolean (N, K) array with N = {len(X)} features, got "
+            f"{allowed.dtype} of shape {allowed.shape}")
+    w = np.ones(len(X)) if w is None else np.asarray(w, dtype=float)
+    if w.shape != (len(X),) or not np.all(np.isfinite(w)) or np.any(w < 0):
+        raise ParameterError(f"weights must be {len(X)} finite values >= 0, got shape "
+                             f"{w.shape}")
+    lab = None
+    if labels is not None:
+        lab = np.asarray(labels)
+        if lab.shape != (len(X),) or not np.issubdtype(lab.dtype, np.integer):
+            raise ParameterError(f"labels must be {len(X)} integers, got {lab.dtype} of "
+                                 f"shape {lab.shape}")
+        held = lab >= 0
+        if np.any(lab[held] >= allowed.shape[1]) or not np.all(
+                allowed[np.flatnonzero(held), lab[held]]):
+            raise ParameterError("labels must give each feature -1 or one of the words "
+                                 "said with it")
+    return X, allowed, w, lab
+
+
 def mixture_words(
     X: np.ndarray, allowed: np.ndarray, w: np.ndarray, labels: np.ndarray | None = None,
     *, shrink: float = 0.2, iters: int = 40, **params,
@@ -720,9 +751,10 @@ def mixture_words(
     COIL colour features). ``labels`` is the starting belief (None: a uniform start);
     ``params`` are the other :class:`GaussianWords` parameters (thresholds, views ...).
     """
-    X = np.asarray(X, dtype=float)
-    w = np.asarray(w, dtype=float)
-    some = np.asarray(allowed, dtype=bool).any(axis=1)
+    if not isinstance(shrink, (int, float)) or isinstance(shrink, bool) or not shrink >= 0:
+        raise ParameterError(f"shrink must be a number >= 0, got {shrink!r}")
+    X, allowed, w, labels = _check_em_input(X, allowed, w, labels)
+    some = allowed.any(axis=1)
     xt, wt = X[some], w[some]
     scale = 0.0
     if wt.sum() > 0:
