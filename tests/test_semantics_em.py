@@ -149,3 +149,24 @@ def test_em_input_errors_name_the_problem():
         mixture_words(c.X, c.allowed, c.w, shrink=-1.0)
     with pytest.raises(ParameterError, match="iters"):
         GaussianWords().fit_em(c.X, c.allowed, c.w, iters=0)
+
+
+def test_a_learner_saved_before_the_refinement_still_loads():
+    """Saved state without ``refine`` / ``shrink`` / ``ridge`` (sessions up to 12) loads,
+    describes as saved, and refits with today's defaults."""
+    import json
+
+    world = make_world(2, 20)
+    wl = WordLearner(seed=0, refine=None, **FAST)
+    for x, w, words in world:
+        wl.observe(x, words, w)
+    wl.fit()
+    d = json.loads(wl.to_bytes())
+    for k in ("refine", "shrink"):
+        del d["params"][k]
+    del d["state"]["classifier"]["ridge"]
+    old = WordLearner.from_dict(d)
+    x, w = make_object(np.random.default_rng(3), ["red", "white"])
+    assert old.describe(x, w) == wl.describe(x, w)
+    assert old.classifier_.ridge == 0.0
+    assert old.fit().classifier_.ridge > 0  # refitted with the default refinement

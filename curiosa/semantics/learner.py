@@ -525,9 +525,10 @@ class WordLearner:
                 p, vocab, best, list(corpus.words), callback)
             res2.evaluations += res.evaluations
             res = res2
-        said, fitted = problem.describe_all(best)
         if p["refine"] == "em":
             said, fitted = self._refine_em(p, corpus, best)
+        else:
+            said, fitted = problem.describe_all(best)
         self.words_ = list(corpus.words)
         self.set_aside_ = aside
         self.assignment_ = best
