@@ -11,11 +11,16 @@ by what its best fragment does with the presented object:
 * merged with its neighbours (>= 50 % of the object, < 50 % of the fragment);
 * both (less than half of each).
 
-Also splits the IoU >= 0.5 rate by how close the object is to the frame's edge. Writes
-``bench/results/objects_failures.md`` (``objects-sim_failures.md`` with ``--world sim``:
-the simulator's learning sessions, ``sim_bench_scenes``).
+Also splits the IoU >= 0.5 rate by how close the object is to the frame's edge, and with
+``--world sim`` counts the tutor sessions (one room, light and place each, a third of the
+turn) by the outcome of most of their frames: a session lost to one failure costs the
+detectors a third of the object's views. Writes ``bench/results/objects_failures.md``
+(``objects-sim_failures.md`` with ``--world sim``: the simulator's learning sessions,
+``sim_bench_scenes``); with another ``--config``, ``--seed`` or ``--learn-views`` the file
+name says so (``objects-sim_failures-tabletop-seed1-views108.md``).
 
-    .venv/bin/python bench/objects_failures.py [--seed 0] [--world sim]
+    .venv/bin/python bench/objects_failures.py [--seed 0] [--world sim] [--config tabletop]
+        [--learn-views 108]
 """
 
 from __future__ import annotations
@@ -28,7 +33,7 @@ import numpy as np
 from tqdm import tqdm
 
 from curiosa.extraction import extract_objects
-from curiosa.objects_bench import bench_scenes, sim_bench_scenes
+from curiosa.objects_bench import SIM_SESSIONS, bench_scenes, sim_bench_scenes
 from curiosa.scenes import list_backgrounds
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -76,19 +81,27 @@ def main() -> None:
     ap.add_argument("--backgrounds", nargs="+", default=[
         str(ROOT.parent / "shared" / "data" / "saliency" / d) for d in ("SOD", "ECSSD")])
     ap.add_argument("--world", choices=("coil", "sim"), default="coil")
+    ap.add_argument("--config", default="robot-mbd", help="perception configuration")
+    ap.add_argument("--learn-views", type=int, default=18, help="learning frames per object")
     args = ap.parse_args()
     if args.world == "coil":
-        _, learned, _, scenes, _, _ = bench_scenes(args.coil, args.backgrounds, 20, args.seed)
+        _, learned, _, scenes, _, _ = bench_scenes(args.coil, args.backgrounds, 20, args.seed,
+                                                   learn_views=args.learn_views)
     else:
         photos = [str(b[0]) for r in args.backgrounds for b in list_backgrounds(r)]
         _, learned, _, scenes, _, _ = sim_bench_scenes(photos, 20, 20, args.seed,
-                                                       n_negatives=0)
+                                                       n_negatives=0,
+                                                       learn_views=args.learn_views)
     counts: Counter = Counter()
     edge: Counter = Counter()
-    for s, _ in tqdm(scenes, desc="extracting", unit="scene"):
+    sessions: dict[tuple[int, int], Counter] = {}
+    per_session = args.learn_views // SIM_SESSIONS
+    for k, (s, lab) in enumerate(tqdm(scenes, desc="extracting", unit="scene")):
         t = s.objects[0]
-        kind, iou = outcome(extract_objects(s.image, 0.4, config="robot-mbd"), t.mask)
+        kind, iou = outcome(extract_objects(s.image, 0.4, config=args.config), t.mask)
         counts[kind] += 1
+        # scenes come object by object, each object's sessions in turn
+        sessions.setdefault((lab, (k % args.learn_views) // per_session), Counter())[kind] += 1
         x, y, w, h = t.bbox
         hh, ww = s.image.shape[:2]
         gap = min(x, y, ww - x - w, hh - y - h)
@@ -96,14 +109,17 @@ def main() -> None:
             "near the edge (3-15 px)" if gap <= 15 else "inside")
         edge[(where, iou >= 0.5)] += 1
     n = len(scenes)
+    flags = "".join([" --world sim" if args.world == "sim" else "",
+                     f" --seed {args.seed}" if args.seed else "",
+                     f" --config {args.config}" if args.config != "robot-mbd" else "",
+                     f" --learn-views {args.learn_views}" if args.learn_views != 18 else ""])
     lines = [
         "# Where the extraction fails (`curiosa bench objects"
         + (" --world sim" if args.world == "sim" else "") + "` learning scenes)",
         "",
-        f"Seed {args.seed}: {n} learning scenes of {len(learned)} objects, `robot-mbd`, "
+        f"Seed {args.seed}: {n} learning scenes of {len(learned)} objects, `{args.config}`, "
         "p = 0.4; the best fragment of each scene (by IoU with the presented object). "
-        "Produced by `.venv/bin/python bench/objects_failures.py"
-        + (" --world sim" if args.world == "sim" else "") + "`.",
+        f"Produced by `.venv/bin/python bench/objects_failures.py{flags}`.",
         "",
         "| outcome | scenes | share |",
         "|---|---:|---:|",
@@ -115,9 +131,22 @@ def main() -> None:
         tot = edge[(where, True)] + edge[(where, False)]
         ok = 100.0 * edge[(where, True)] / max(tot, 1)
         lines.append(f"| {where} | {tot} | {ok:.1f} % |")
+    if args.world == "sim":
+        by_major = Counter(c.most_common(1)[0][0] for c in sessions.values())
+        lines += ["", f"Tutor sessions ({len(sessions)}: {SIM_SESSIONS} per object, "
+                  f"{per_session} frames each) by the outcome of most of their frames:", "",
+                  "| outcome of most frames | sessions |", "|---|---:|"]
+        lines += [f"| {label} | {by_major[key]} |" for key, label in OUTCOMES]
+        lost = sorted(key for key, c in sessions.items()
+                      if c.most_common(1)[0][0] not in ("strict", "loose_part", "loose_extra"))
+        lines += ["", "Sessions lost (object, session): "
+                  + (", ".join(f"{o}/{q}" for o, q in lost) or "none")]
     RESULTS.mkdir(parents=True, exist_ok=True)
-    out = RESULTS / ("objects_failures.md" if args.world == "coil" else
-                     "objects-sim_failures.md")
+    stem = "objects_failures" if args.world == "coil" else "objects-sim_failures"
+    tag = "".join([f"-{args.config}" if args.config != "robot-mbd" else "",
+                   f"-seed{args.seed}" if args.seed else "",
+                   f"-views{args.learn_views}" if args.learn_views != 18 else ""])
+    out = RESULTS / f"{stem}{tag}.md"
     out.write_text("\n".join(lines) + "\n")
     print(out.read_text())
 

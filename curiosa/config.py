@@ -115,6 +115,14 @@ class PerceptionConfig:
         it joins: its segment threshold is raised from its least salient segment in
         steps of this factor, and where two or more parts larger than ``min_area`` stand
         apart, its pixels are shared out to the nearest part (each part split in turn).
+    compact : float
+        0 = off; > 0: a fragment whose solidity (area over convex-hull area) is below
+        ``compact_solidity`` is opened by a disk of radius ``compact`` x sqrt(area), and
+        each compact core left (larger than ``min_area``) becomes a fragment of the
+        whole segments it holds most of. What a thin bridge holds to an object (a
+        salient stretch of a textured table under it) falls away.
+    compact_solidity : float
+        Solidity (0–1] below which ``compact`` applies.
     """
 
     bins: int = 8
@@ -142,6 +150,8 @@ class PerceptionConfig:
     min_area: float = 0.01
     border_cut: float = 0.2
     split: float = 0.0
+    compact: float = 0.0
+    compact_solidity: float = 0.75
 
     def __post_init__(self) -> None:
         checks = {
@@ -169,6 +179,8 @@ class PerceptionConfig:
             "enhance": self.enhance >= 0,
             "border_cut": 0.0 < self.border_cut <= 1.0,
             "split": self.split == 0.0 or self.split > 1.0,
+            "compact": 0.0 <= self.compact < 0.5,
+            "compact_solidity": 0.0 < self.compact_solidity <= 1.0,
         }
         bad = [k for k, ok in checks.items() if not ok]
         if bad:
@@ -226,8 +238,17 @@ ROBOT = replace(
 #: segmentation of ``default`` (``grey_chroma = 8``), which ``robot-mbd`` keeps; on the
 #: bench's seed 0 (``curiosa bench objects``) it is the configuration the bench uses.
 ROBOT_MBD = replace(ROBOT, barrier=1.5, enhance=20.0, t_s=1.0, split=1.15, grey_chroma=8.0)
+#: ``default`` for a robot looking at objects on a table (the simulator's world, and
+#: ``learn-objects --sim``): a fragment that sprawls (solidity below 0.75) is cut to its
+#: compact cores. A salient stretch of a textured table cloth, or an object's shadow,
+#: then no longer joins the object's fragment. Objects one can pick up are compact; the
+#: salient things of photographs often are not (people, animals), which is why
+#: ``default`` does not do it: on ECSSD's training split it lowers the thesis F from 0.687
+#: to 0.660. Tuned on the simulator's seeds 2 and 3, not the benchmark's 0 and 1.
+TABLETOP = replace(DEFAULT, compact=0.25)
 CONFIGS: dict[str, PerceptionConfig] = {
     "thesis": THESIS, "default": DEFAULT, "robot": ROBOT, "robot-mbd": ROBOT_MBD,
+    "tabletop": TABLETOP,
 }
 _FIELDS = {f.name for f in fields(PerceptionConfig)}
 

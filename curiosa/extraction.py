@@ -10,6 +10,10 @@ joins when a higher threshold on its segments' saliency makes it fall apart into
 large parts (:func:`_split`): in cluttered views a salient object often touches another
 one or a salient stretch of background, and the adaptive threshold then returns them as
 one fragment.
+
+With ``compact`` > 0 (``tabletop``), a fragment that sprawls is then
+cut to its compact cores (:func:`_compact`): a salient stretch of a textured table, or an
+object's shadow, hangs on the object by thin bridges that an opening removes.
 """
 
 from __future__ import annotations
@@ -419,6 +423,58 @@ def _split(m: np.ndarray, lab: np.ndarray, seg_mean: np.ndarray, step: float,
     return out
 
 
+def _solidity(m: np.ndarray) -> float:
+    """Pixels of ``m`` (bool) over the pixels of its convex hull."""
+    hull = cv2.convexHull(cv2.findNonZero(m.view(np.uint8)))
+    # a polygon through pixel centres covers area + perimeter / 2 + 1 pixels (Pick)
+    hull_px = cv2.contourArea(hull) + cv2.arcLength(hull, True) / 2.0 + 1.0
+    return float(m.sum()) / hull_px
+
+
+def _compact(m: np.ndarray, lab: np.ndarray, radius: float, solidity: float,
+             min_px: float) -> list[np.ndarray] | None:
+    """The compact cores of a sprawling fragment, or None when it is compact.
+
+    ``m`` (bool, over the label crop ``lab``) whose solidity is below ``solidity`` is
+    opened by a disk of ``radius`` × sqrt(area) pixels: what only thin bridges or
+    tendrils hold to the fragment (stretches of a textured table or wall that passed the
+    threshold beside the object) falls away. Each core larger than ``min_px`` then takes
+    back the whole segments it holds most of, so the outlines stay the segmentation's.
+    None when the fragment is compact enough, or when no core is left (nothing to
+    prefer to the fragment itself).
+    """
+    if _solidity(m) >= solidity:
+        return None
+    r = radius * float(np.sqrt(m.sum()))
+    if r < 1.0:
+        return None
+    mu8 = np.pad(m.view(np.uint8), 1)  # a zero frame: the crop's edge is background
+    inside = cv2.distanceTransform(mu8, cv2.DIST_L2, 5)
+    core = (inside > r).view(np.uint8)
+    if not core.any():
+        return None
+    # opening = the points within r of a point deeper than r
+    reach = cv2.distanceTransform(1 - core, cv2.DIST_L2, 5)
+    opened = ((reach <= r) & (mu8 > 0))[1:-1, 1:-1].view(np.uint8)
+    n, comp = cv2.connectedComponents(opened, connectivity=8)
+    if n < 2:
+        return None
+    # each segment goes to the core holding most of its pixels, if that is half of them
+    seg = lab[m]
+    where = comp[m]
+    segs, inv = np.unique(seg, return_inverse=True)
+    counts = np.zeros((segs.size, n), np.int64)
+    np.add.at(counts, (inv, where), 1)
+    best = counts[:, 1:].argmax(1) + 1
+    won = counts[np.arange(segs.size), best] * 2 >= counts.sum(1)
+    owner = np.where(won, best, 0)
+    part = np.zeros(m.shape, np.int32)
+    part[m] = owner[inv]
+    pieces = [part == c for c in range(1, n)]
+    pieces = [pc for pc in pieces if pc.sum() > min_px]
+    return pieces or None
+
+
 def _fragments_from_selection(
     image, labels, sal, keep, cfg, seg_mean=None
 ) -> tuple[list[Fragment], np.ndarray]:
@@ -442,7 +498,17 @@ def _fragments_from_selection(
         if seg_mean is not None:
             sub = comp[y0 : y1 + 1, x0 : x1 + 1] == k
             pieces = _split(sub, labels[y0 : y1 + 1, x0 : x1 + 1], seg_mean, cfg.split, min_px)
-        if pieces is None or len(pieces) == 1:
+        whole = pieces is None or len(pieces) == 1
+        if cfg.compact > 0:
+            lab_box = labels[y0 : y1 + 1, x0 : x1 + 1]
+            parts = [comp[y0 : y1 + 1, x0 : x1 + 1] == k] if whole else pieces
+            done = []
+            for pc in parts:
+                cores = _compact(pc, lab_box, cfg.compact, cfg.compact_solidity, min_px)
+                done.extend([pc] if cores is None else cores)
+                whole = whole and cores is None
+            pieces = done
+        if whole:
             # the component is one object: everything is known from the component pass
             frags.append(
                 Fragment(

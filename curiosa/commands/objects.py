@@ -72,9 +72,11 @@ def learn_objects_command(
     p: Annotated[float, typer.Option("--p", help="Visual attention scale.")] = 0.4,
     config: Annotated[str | None, typer.Option(
         help="Perception parameters: 'robot-mbd' (objects anywhere in view; the default "
-        "for images, video and camera), 'robot' (without the boundary-connectivity factor "
-        "and the split), 'default' (with a centre prior: the default for --sim, where the "
-        "robot looks at what it is shown; measured best there) or 'thesis'.",
+        "for images, video and camera), 'robot' (without the boundary-connectivity factor, "
+        "the split and the compact cores), 'tabletop' ('default' with sprawling fragments "
+        "cut to their compact cores: the default for --sim, where the robot looks at "
+        "objects on a table; measured best there), 'default' (tuned on photographs) or "
+        "'thesis'.",
         show_default=False)] = None,
     every: Annotated[int, typer.Option(help="Video/camera: use every k-th frame.")] = 1,
     max_frames: Annotated[int | None, typer.Option(help="Stop after this many new "
@@ -135,7 +137,7 @@ def learn_objects_command(
     mem = Memory(memory)  # first: a foreign or damaged file is refused before any work
     try:
         if config is None:
-            config = "default" if sim is not None else "robot-mbd"
+            config = "tabletop" if sim is not None else "robot-mbd"
         _learn(mem, memory, images, video, camera, out, min_members, method, p, config,
                every, max_frames, budget_ms, quiet, cascade, (sim, sim_photos, seed, frame),
                cascade_neighbours=cascade_neighbours, cascade_max_colour=cascade_max_colour,
@@ -247,7 +249,7 @@ def bench_objects_command(
                                                "frame-budget test.")] = 50,
     seed: Annotated[int, typer.Option(help="Random seed (scenes, objects, backgrounds).")] = 0,
     config: Annotated[str, typer.Option(help="Perception parameters (robot-mbd, robot, "
-                                        "default, thesis).")] = "robot-mbd",
+                                        "tabletop, default, thesis).")] = "robot-mbd",
     p: Annotated[float, typer.Option("--p", help="Visual attention scale.")] = 0.4,
     out: Annotated[Path, typer.Option(help="Results folder.")] = Path("bench/results"),
     quick: Annotated[bool, typer.Option(help="Small run (5 objects) to check the "
