@@ -84,6 +84,8 @@ def main() -> None:
     ap.add_argument("--config", default="robot-mbd", help="perception configuration")
     ap.add_argument("--learn-views", type=int, default=18, help="learning frames per object")
     args = ap.parse_args()
+    if args.learn_views < SIM_SESSIONS:
+        ap.error(f"--learn-views must be at least {SIM_SESSIONS}, got {args.learn_views}")
     if args.world == "coil":
         _, learned, _, scenes, _, _ = bench_scenes(args.coil, args.backgrounds, 20, args.seed,
                                                    learn_views=args.learn_views)

@@ -305,7 +305,7 @@ def estimate_p(
     Parameters
     ----------
     image : (H, W, 3) uint8 ndarray
-    config : {"default", "thesis"} or PerceptionConfig
+    config : str or PerceptionConfig
         The segmentation used for the feature.
     channels : (theta, phi, l), optional
         Precomputed siRGB channels of ``image``.

@@ -244,7 +244,7 @@ ROBOT_MBD = replace(ROBOT, barrier=1.5, enhance=20.0, t_s=1.0, split=1.15, grey_
 #: then no longer joins the object's fragment. Objects one can pick up are compact; the
 #: salient things of photographs often are not (people, animals), which is why
 #: ``default`` does not do it: on ECSSD's training split it lowers the thesis F from 0.687
-#: to 0.660. Tuned on the simulator's seeds 2 and 3, not the benchmark's 0 and 1.
+#: to 0.643. Tuned on the simulator's seeds 2 and 3, not the benchmark's 0 and 1.
 TABLETOP = replace(DEFAULT, compact=0.25)
 CONFIGS: dict[str, PerceptionConfig] = {
     "thesis": THESIS, "default": DEFAULT, "robot": ROBOT, "robot-mbd": ROBOT_MBD,

@@ -623,8 +623,9 @@ def extract_objects(
     p : float in (0, 1] or None, default 0.4
         Visual attention scale. None lets the learned attention-scale estimator
         (thesis §3.6) choose it per image when it is installed.
-    config : {"default", "thesis"} or PerceptionConfig
-        Parameter set (see :mod:`curiosa.config`).
+    config : str or PerceptionConfig
+        Parameter set: a name of ``curiosa.CONFIGS`` ("default", "thesis", "robot",
+        "robot-mbd", "tabletop") or a :class:`~curiosa.config.PerceptionConfig`.
     **params
         Overrides of single parameters (``delta``, ``t_s``, ``min_area`` ...).
 

@@ -571,7 +571,7 @@ def center_surround(
         RGB image.
     p : float in (0, 1]
         Visual attention scale: window side as a fraction of the image's long side.
-    config : {"default", "thesis"} or PerceptionConfig
+    config : str or PerceptionConfig
         Parameter set; ``bins``, ``eq5`` and ``stride`` may be overridden by keyword.
 
     Returns
@@ -595,8 +595,9 @@ def saliency_map(
     p : float in (0, 1], default 0.4
         Visual attention scale (side of the centre window as a fraction of the long
         side): larger p favours larger structures.
-    config : {"default", "thesis"} or PerceptionConfig
-        Parameter set (see :mod:`curiosa.config`).
+    config : str or PerceptionConfig
+        Parameter set: a name of ``curiosa.CONFIGS`` ("default", "thesis", "robot",
+        "robot-mbd", "tabletop") or a :class:`~curiosa.config.PerceptionConfig`.
     **params
         Overrides of single parameters: ``bins``, ``eq5``, ``scaling``, ``stride``,
         ``smooth``, ``contrast``, ``center_prior``, ``barrier``, ``barrier_grid``,

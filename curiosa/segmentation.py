@@ -336,8 +336,9 @@ def segment(
     ----------
     image : (H, W, 3) uint8 ndarray
         RGB image.
-    config : {"default", "thesis"} or PerceptionConfig
-        Parameter set (see :mod:`curiosa.config`).
+    config : str or PerceptionConfig
+        Parameter set: a name of ``curiosa.CONFIGS`` ("default", "thesis", "robot",
+        "robot-mbd", "tabletop") or a :class:`~curiosa.config.PerceptionConfig`.
     **params
         Overrides: ``delta`` (threshold on the hybrid distance, 0–255 units), ``a``,
         ``b``, ``c`` (Eq. 7, in [0, 1], a <= b), ``compare`` (``"pixel"`` as in the
