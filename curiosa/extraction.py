@@ -463,8 +463,7 @@ def _compact(m: np.ndarray, lab: np.ndarray, radius: float, solidity: float,
     seg = lab[m]
     where = comp[m]
     segs, inv = np.unique(seg, return_inverse=True)
-    counts = np.zeros((segs.size, n), np.int64)
-    np.add.at(counts, (inv, where), 1)
+    counts = np.bincount(inv * n + where, minlength=segs.size * n).reshape(segs.size, n)
     best = counts[:, 1:].argmax(1) + 1
     won = counts[np.arange(segs.size), best] * 2 >= counts.sum(1)
     owner = np.where(won, best, 0)
@@ -495,15 +494,15 @@ def _fragments_from_selection(
             continue
         x0, y0, x1, y1 = (int(v) for v in box[k])
         pieces = None
+        lab_box = labels[y0 : y1 + 1, x0 : x1 + 1]
+        sub = comp[y0 : y1 + 1, x0 : x1 + 1] == k if seg_mean is not None or (
+            cfg.compact > 0) else None
         if seg_mean is not None:
-            sub = comp[y0 : y1 + 1, x0 : x1 + 1] == k
-            pieces = _split(sub, labels[y0 : y1 + 1, x0 : x1 + 1], seg_mean, cfg.split, min_px)
+            pieces = _split(sub, lab_box, seg_mean, cfg.split, min_px)
         whole = pieces is None or len(pieces) == 1
         if cfg.compact > 0:
-            lab_box = labels[y0 : y1 + 1, x0 : x1 + 1]
-            parts = [comp[y0 : y1 + 1, x0 : x1 + 1] == k] if whole else pieces
             done = []
-            for pc in parts:
+            for pc in [sub] if whole else pieces:
                 cores = _compact(pc, lab_box, cfg.compact, cfg.compact_solidity, min_px)
                 done.extend([pc] if cores is None else cores)
                 whole = whole and cores is None
