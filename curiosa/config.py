@@ -123,6 +123,10 @@ class PerceptionConfig:
         salient stretch of a textured table under it) falls away.
     compact_solidity : float
         Solidity (0–1] below which ``compact`` applies.
+    compact_keep : float
+        When the opening leaves one core holding at least this share (0–1] of the
+        fragment's pixels, it only trimmed the fragment's rim, and the fragment stays
+        whole; 1 = only when nothing was trimmed.
     """
 
     bins: int = 8
@@ -152,6 +156,7 @@ class PerceptionConfig:
     split: float = 0.0
     compact: float = 0.0
     compact_solidity: float = 0.75
+    compact_keep: float = 1.0
 
     def __post_init__(self) -> None:
         checks = {
@@ -181,6 +186,7 @@ class PerceptionConfig:
             "split": self.split == 0.0 or self.split > 1.0,
             "compact": 0.0 <= self.compact < 0.5,
             "compact_solidity": 0.0 < self.compact_solidity <= 1.0,
+            "compact_keep": 0.0 < self.compact_keep <= 1.0,
         }
         bad = [k for k, ok in checks.items() if not ok]
         if bad:

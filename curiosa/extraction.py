@@ -432,7 +432,7 @@ def _solidity(m: np.ndarray) -> float:
 
 
 def _compact(m: np.ndarray, lab: np.ndarray, radius: float, solidity: float,
-             min_px: float) -> list[np.ndarray] | None:
+             min_px: float, keep: float = 1.0) -> list[np.ndarray] | None:
     """The compact cores of a sprawling fragment, or None when it is compact.
 
     ``m`` (bool, over the label crop ``lab``) whose solidity is below ``solidity`` is
@@ -440,8 +440,9 @@ def _compact(m: np.ndarray, lab: np.ndarray, radius: float, solidity: float,
     tendrils hold to the fragment (stretches of a textured table or wall that passed the
     threshold beside the object) falls away. Each core larger than ``min_px`` then takes
     back the whole segments it holds most of, so the outlines stay the segmentation's.
-    None when the fragment is compact enough, or when no core is left (nothing to
-    prefer to the fragment itself).
+    None when the fragment is compact enough, when no core is left (nothing to
+    prefer to the fragment itself), or when one core is left holding at least ``keep``
+    of the pixels (the opening only trimmed the rim, which a small object needs).
     """
     if _solidity(m) >= solidity:
         return None
@@ -471,6 +472,8 @@ def _compact(m: np.ndarray, lab: np.ndarray, radius: float, solidity: float,
     part[m] = owner[inv]
     pieces = [part == c for c in range(1, n)]
     pieces = [pc for pc in pieces if pc.sum() > min_px]
+    if len(pieces) == 1 and keep < 1.0 and pieces[0].sum() >= keep * seg.size:
+        return None
     return pieces or None
 
 
@@ -503,7 +506,8 @@ def _fragments_from_selection(
         if cfg.compact > 0:
             done = []
             for pc in [sub] if whole else pieces:
-                cores = _compact(pc, lab_box, cfg.compact, cfg.compact_solidity, min_px)
+                cores = _compact(pc, lab_box, cfg.compact, cfg.compact_solidity, min_px,
+                                 cfg.compact_keep)
                 done.extend([pc] if cores is None else cores)
                 whole = whole and cores is None
             pieces = done

@@ -60,6 +60,19 @@ def test_a_tendril_falls_away_and_the_block_keeps_its_segment_outline():
     assert on[0].area == 1600 and on[0].bbox == (10, 20, 40, 40)
 
 
+def test_a_lone_core_holding_most_of_the_fragment_keeps_it_whole():
+    """The block holds 1600 of the 2020 pixels (79 %): with ``compact_keep`` below that the
+    opening only trimmed a rim, and the fragment stays as the segmentation made it."""
+    labels, sal = _tendril()
+    kept = _fragments(labels, sal, compact=0.2, compact_keep=0.75)
+    assert len(kept) == 1 and kept[0].segments == [1, 2]
+    assert _fragments(labels, sal, compact=0.2, compact_keep=0.85)[0].segments == [1]
+    # two cores are never kept whole, whatever their share
+    labels, sal = _dumbbell()
+    on = _fragments(labels, sal, compact=0.2, compact_keep=0.05)
+    assert sorted(f.segments for f in on) == [[1], [3]]
+
+
 def test_two_blocks_on_a_bridge_become_two_fragments():
     labels, sal = _dumbbell()
     on = _fragments(labels, sal, compact=0.2)
@@ -86,7 +99,8 @@ def test_solidity_gate_decides_which_fragments_are_opened():
 
 @pytest.mark.parametrize("field, bad", [("compact", -0.1), ("compact", 0.5),
                                         ("compact_solidity", 0.0),
-                                        ("compact_solidity", 1.5)])
+                                        ("compact_solidity", 1.5),
+                                        ("compact_keep", 0.0), ("compact_keep", 1.2)])
 def test_compact_parameters_are_checked(field, bad):
     with pytest.raises(curiosa.ParameterError, match=field):
         resolve_config("default", **{field: bad})
