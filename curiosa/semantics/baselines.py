@@ -145,18 +145,23 @@ class MixtureBaseline(_Base):
     ----------
     shrink : float
         Ridge as a fraction of the features' mean variance (as the learner's).
+    components : int or "bic"
+        Gaussians per word (as the learner's ``components``).
     """
 
     def __init__(
-        self, shrink: float = 0.2, seed: int = 0, views: str = "pool", log_margin: bool = True
+        self, shrink: float = 0.2, components: int | str = 1, seed: int = 0,
+        views: str = "pool", log_margin: bool = True,
     ) -> None:
         super().__init__(seed, views, log_margin)
         self.shrink = shrink
+        self.components = components
 
     def fit(self):
         c = Corpus(self.observations_)
         self.words_ = c.words
-        self.model_ = mixture_words(c.X, c.allowed, c.w, shrink=self.shrink, reject=None)
+        self.model_ = mixture_words(c.X, c.allowed, c.w, shrink=self.shrink, reject=None,
+                                    components=self.components, seed=self.seed)
         self._fit_thresholds(c)
         return self
 

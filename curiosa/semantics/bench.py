@@ -53,6 +53,10 @@ DEFAULT = "learner (default)"
 NO_EM = "learner (default without the EM refinement)"
 MIXTURE = "mixture by EM, no GA (the refinement from a uniform start)"
 
+# A second cross-validation split (seed, repeats) for the variants whose gain on the
+# first split is within the split-to-split spread.
+SECOND_SPLIT = (7, 10)
+
 
 def _learner(config: str = "default", **kw) -> Callable[[int], WordLearner]:
     return lambda seed=0: WordLearner(config, seed=seed, **kw)
@@ -189,6 +193,25 @@ def run(
                 row[task] = {"exact": r["exact"], "exact_sd": r["exact_sd"]}
             ridge[f"{sh:.1f}"] = row
         res["ridge"] = ridge
+        # Gaussians per refined word (components): 1 (default), BIC, or fixed; 1 and BIC
+        # on a second split too.
+        runs_c = [(c, 0, repeats, "") for c in (1, "bic", 2, 3)] + [
+            (c, *SECOND_SPLIT, ", second split") for c in (1, "bic")]
+        if quick:
+            runs_c = [r for r in runs_c if r[0] in (1, "bic") and not r[3]]
+        comps: dict = {}
+        for c, cv_seed, reps, split in runs_c:
+            row = comps.setdefault(str(c), {})
+            for task in ("colour", "temperature"):
+                if c == 1 and not split:
+                    r = cv[task][DEFAULT]
+                else:
+                    r = cross_validate(lambda c=c: WordLearner(seed=0, components=c), data,
+                                       task, folds, reps, seed=cv_seed)
+                    log(f"components = {c}{split} {task:11s} {100 * r['exact']:.1f} %")
+                row[task + split] = {"exact": r["exact"], "exact_sd": r["exact_sd"]}
+        res["components"] = comps
+        res["second_split"] = list(SECOND_SPLIT)
         # How the GA scores a belief (issue 5: the evolved beliefs overfit the training
         # tags), the beliefs described as they are (no EM refinement, which would wash
         # out what the fitness chose): the default row is the main table's no-EM row;
@@ -268,6 +291,17 @@ def run(
             m.fit()
             timing[name] = {"fit_seconds": time.perf_counter() - t0}
         res["timing"] = timing
+        # how many Gaussians BIC gives each word, fitted on all tagged objects
+        res["components_fitted"] = {}
+        for task in ("colour", "temperature"):
+            wl = WordLearner("default", seed=0, components="bic")
+            for o in data.objects:
+                x, w = data.features[o.number]
+                wl.observe(x, o.words(task), w)
+            wl.fit()
+            owner = getattr(wl.classifier_, "owner_", np.arange(len(wl.words_)))
+            n = np.bincount(owner, minlength=len(wl.words_))
+            res["components_fitted"][task] = dict(zip(wl.words_, n.tolist(), strict=True))
         res["history"] = final["colour"].history_
         _, names = wcs_chart(
             {"colour words": final["colour"], "warm / cool / neutral": final["temperature"]},
@@ -413,6 +447,30 @@ def markdown(res: dict) -> str:
                      f"{100 * r['colour']['exact_sd']:.1f} | "
                      f"{_pct(r['temperature']['exact'])} ± "
                      f"{100 * r['temperature']['exact_sd']:.1f} |")
+    if res.get("components"):
+        L += ["", "## Gaussians per word", "",
+              "The refined word models with several Gaussians per word (`components`, "
+              "`curiosa.semantics.mixture_words`): after the one-Gaussian EM, the features "
+              "each word wins are split by a Gaussian mixture, the number of Gaussians "
+              "either fixed or chosen per word by the Bayesian information criterion "
+              "(`bic`, 1-3), and EM runs again over the components. Both configurations "
+              "keep one Gaussian per word. Cross-validation as above, and on a second "
+              f"split ({res['second_split'][1]} × {p['folds']}-fold, seed "
+              f"{res['second_split'][0]}), because results move from split to split:",
+              "",
+              "| Gaussians per word | colour words | warm / cool / neutral | colour words, "
+              "second split | warm / cool / neutral, second split |",
+              "| --- | --- | --- | --- | --- |"]
+        for name, r in res["components"].items():
+            cells = [f"{_pct(r[t]['exact'])} ± {100 * r[t]['exact_sd']:.1f}" if t in r
+                     else "–" for t in ("colour", "temperature", "colour, second split",
+                                        "temperature, second split")]
+            label = {"1": "1 (default)", "bic": "BIC, 1-3 per word"}.get(name, name)
+            L.append(f"| {label} | " + " | ".join(cells) + " |")
+        fitted = res.get("components_fitted", {})
+        if fitted:
+            L += ["", "Gaussians BIC gives each word, fitted on all tagged objects: " + "; ".join(
+                ", ".join(f"{w} {n}" for w, n in v.items()) for v in fitted.values()) + "."]
     if res.get("scoring"):
         L += ["", "## How a belief is scored (default learner, GA fitness)", "",
               "The GA's beliefs described as they are, without the EM refinement (which "

@@ -44,7 +44,7 @@ from scipy.stats import chi2
 
 from ..errors import ParameterError
 
-__all__ = ["GaussianWords", "KernelWords", "VIEW_FRACTIONS", "mixture_words"]
+__all__ = ["GaussianWords", "KernelWords", "VIEW_FRACTIONS", "WordMixture", "mixture_words"]
 
 # Candidate fractions of views for views="learned" (any view = 0.0 -> one view).
 VIEW_FRACTIONS = (0.0, 0.25, 1 / 3, 0.5, 2 / 3, 0.75, 1.0)
@@ -743,16 +743,26 @@ def _check_em_input(X, allowed, w, labels):
 
 def mixture_words(
     X: np.ndarray, allowed: np.ndarray, w: np.ndarray, labels: np.ndarray | None = None,
-    *, shrink: float = 0.2, iters: int = 40, **params,
+    *, shrink: float = 0.2, iters: int = 40, components: int | str = 1, seed: int = 0,
+    **params,
 ) -> GaussianWords:
     """Word Gaussians fitted by EM over every feature (:meth:`GaussianWords.fit_em`):
     full covariances, priors by weight, and a ridge of ``shrink`` times the mean
     variance of the features that may name a word (scale-free: about 100 ΔE² for the
     COIL colour features). ``labels`` is the starting belief (None: a uniform start);
     ``params`` are the other :class:`GaussianWords` parameters (thresholds, views ...).
+
+    ``components``: Gaussians per word. 1 (default): one each. An integer C > 1, or
+    ``"bic"`` (C from 1 to :data:`MAX_COMPONENTS` chosen per word by the Bayesian
+    information criterion): after the one-Gaussian EM, the features each word wins are
+    split by a Gaussian mixture (``seed``), and EM runs again over the components, each
+    feature shared among the components of the words said with it; returns a
+    :class:`WordMixture`. A word whose examples form separate clusters
+    ("warm": reds and yellows) is then several Gaussians instead of one broad one.
     """
     if not isinstance(shrink, (int, float)) or isinstance(shrink, bool) or not shrink >= 0:
         raise ParameterError(f"shrink must be a number >= 0, got {shrink!r}")
+    check_components(components)
     X, allowed, w, labels = _check_em_input(X, allowed, w, labels)
     some = allowed.any(axis=1)
     xt, wt = X[some], w[some]
@@ -760,11 +770,135 @@ def mixture_words(
     if wt.sum() > 0:
         mean = (wt[:, None] * xt).sum(axis=0) / wt.sum()
         scale = float(np.mean((wt[:, None] * (xt - mean) ** 2).sum(axis=0) / wt.sum()))
-    clf = GaussianWords(**{**params, "prior": "weight", "covariance": "full",
-                           "ridge": shrink * scale})
-    return clf.fit_em(X, allowed, w, labels=labels, iters=iters)
+    kw = {**params, "prior": "weight", "covariance": "full", "ridge": shrink * scale}
+    clf = GaussianWords(**kw).fit_em(X, allowed, w, labels=labels, iters=iters)
+    if components == 1:
+        return clf
+    owner, start = _split_words(X, some, clf.resp_, components, shrink * scale, seed)
+    parts = GaussianWords(**kw).fit_em(X, allowed[:, owner], w, labels=start, iters=iters)
+    return WordMixture(**kw).set_components(parts, owner, allowed.shape[1])
+
+
+#: Most Gaussians per word that ``components="bic"`` considers.
+MAX_COMPONENTS = 3
+# a word is split into C Gaussians only if it wins at least this many features per Gaussian
+_FEATURES_PER_COMPONENT = 5
+
+
+def check_components(components) -> None:
+    """ParameterError unless ``components`` is an integer >= 1 or ``"bic"``."""
+    ok = components == "bic" if isinstance(components, str) else (
+        isinstance(components, (int, np.integer)) and not isinstance(components, bool)
+        and components >= 1)
+    if not ok:
+        raise ParameterError(f"components must be an integer >= 1 or 'bic', got "
+                             f"{components!r}")
+
+
+def _split_words(X, some, resp, components, reg, seed):
+    """Each word's features (those it wins, ``resp`` (N, K)) split into Gaussians: the
+    word of each component (M,) and a starting component per feature (N,), -1 for the
+    features that name no word."""
+    from sklearn.mixture import GaussianMixture
+
+    word = np.argmax(resp, axis=1)
+    start = np.full(len(X), -1, dtype=np.int64)
+    owner: list[int] = []
+    tries = range(1, MAX_COMPONENTS + 1) if components == "bic" else [components]
+    for k in range(resp.shape[1]):
+        sel = np.flatnonzero(some & (word == k))
+        fits = []
+        for c in tries:
+            if len(sel) < (2 if c == 1 else _FEATURES_PER_COMPONENT * c):
+                break
+            gm = GaussianMixture(c, covariance_type="full", reg_covar=max(reg, 1e-6),
+                                 random_state=seed, n_init=1 if c == 1 else 2).fit(X[sel])
+            fits.append((gm.bic(X[sel]), c, gm))
+        n_c, part = 1, np.zeros(len(sel), dtype=np.int64)
+        if fits:
+            _, n_c, gm = min(fits, key=lambda t: t[0])
+            if n_c > 1:
+                part = gm.predict(X[sel])
+        start[sel] = len(owner) + part
+        owner.extend([k] * n_c)
+    return np.array(owner, dtype=np.int64), start
+
+
+@dataclass
+class WordMixture(GaussianWords):
+    """Words as mixtures of Gaussians (:func:`mixture_words` with ``components`` > 1).
+
+    ``components_`` is a :class:`GaussianWords` over the components and ``owner_`` (M,)
+    the word of each; a feature's log-likelihood for a word is the log-sum over the word's
+    components (their priors included), its Mahalanobis distance the least over them. The
+    word-level ``means_`` / ``vars_`` are the mixture's moments (for
+    :meth:`~.learner.WordLearner.meaning`); the description rule (shares, thresholds)
+    works on words as in :class:`GaussianWords`.
+    """
+
+    def set_components(self, parts: GaussianWords, owner: np.ndarray, n_words: int
+                       ) -> WordMixture:
+        self.components_ = parts
+        self.owner_ = np.asarray(owner, dtype=np.int64)
+        k, d = n_words, parts.means_.shape[1]
+        pi = np.where(parts.present_, np.exp(parts.log_prior_), 0.0)
+        self.present_ = np.bincount(self.owner_, parts.present_, minlength=k) > 0
+        pw = np.bincount(self.owner_, pi, minlength=k)
+        self.log_prior_ = np.log(np.maximum(pw, 1e-300))
+        safe = np.where(pw > 0, pw, 1.0)
+        self.means_ = np.zeros((k, d))
+        np.add.at(self.means_, self.owner_, pi[:, None] * parts.means_)
+        self.means_ /= safe[:, None]
+        second = parts.vars_ + parts.means_**2
+        m2 = np.zeros((k, d))
+        np.add.at(m2, self.owner_, pi[:, None] * second)
+        self.vars_ = np.maximum(m2 / safe[:, None] - self.means_**2, self.var_floor)
+        self.covs_ = self.vars_[:, :, None] * np.eye(d)  # the moments, as saved
+        self.n_words_ = k
+        self._thr = parts._thr
+        return self
+
+    def _scores(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        cl, cm = self.components_._scores(X)
+        n, k = len(cl), self.n_words_
+        loglik = np.full((n, k), -np.inf)
+        maha = np.full((n, k), np.inf)
+        for j in range(k):
+            cols = self.owner_ == j
+            if cols.any() and self.present_[j]:
+                top = cl[:, cols].max(axis=1, keepdims=True)
+                fin = np.isfinite(top[:, 0])
+                loglik[fin, j] = top[fin, 0] + np.log(
+                    np.exp(cl[fin][:, cols] - top[fin]).sum(axis=1))
+                maha[:, j] = cm[:, cols].min(axis=1)
+        return loglik, maha
+
+    def fit(self, *args, **kw):
+        raise NotImplementedError("fit a WordMixture with mixture_words(components=...)")
+
+    fit_soft = fit_em = fit
+
+    def to_dict(self) -> dict:
+        d = super().to_dict()
+        d.update(kind="mixture", components=self.components_.to_dict(),
+                 owner=self.owner_.tolist())
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> WordMixture:
+        g = GaussianWords.from_dict({**d, "covariance": "diag", "covs": None})
+        c = cls(g.var_floor, g.reject, g.min_share, g.prior, g.learn_thresholds, g.views,
+                g.explain_away, g.log_margin, g.held_out_fallback, d.get("covariance", "full"),
+                g.ridge)
+        c.set_components(GaussianWords.from_dict(d["components"]),
+                         np.array(d["owner"], dtype=np.int64), len(d["present"]))
+        for k in ("thresholds_", "fractions_"):
+            if hasattr(g, k):
+                setattr(c, k, getattr(g, k))
+        return c
 
 
 def classifier_from_dict(d: dict) -> GaussianWords:
-    """Rebuild a saved classifier of either kind."""
-    return KernelWords.from_dict(d) if d.get("kind") == "kernel" else GaussianWords.from_dict(d)
+    """Rebuild a saved classifier of any kind."""
+    kinds = {"kernel": KernelWords, "mixture": WordMixture}
+    return kinds.get(d.get("kind"), GaussianWords).from_dict(d)

@@ -63,7 +63,13 @@ import numpy as np
 from ..errors import ParameterError
 from ..evolution import GAConfig, Generation, evolve
 from .beliefs import BeliefProblem
-from .classifier import GaussianWords, KernelWords, classifier_from_dict, mixture_words
+from .classifier import (
+    GaussianWords,
+    KernelWords,
+    check_components,
+    classifier_from_dict,
+    mixture_words,
+)
 from .core import (
     Belief,
     Corpus,
@@ -104,6 +110,7 @@ LEARNER_CONFIGS: dict[str, dict] = {
         aside_overlap=3.0,
         refine=None,
         shrink=0.2,
+        components=1,
     ),
     "default": dict(
         proximity=20.0,
@@ -128,6 +135,7 @@ LEARNER_CONFIGS: dict[str, dict] = {
         aside_overlap=3.0,
         refine="em",
         shrink=0.2,
+        components=1,
     ),
 }
 
@@ -289,6 +297,14 @@ class WordLearner:
         Ridge of the refined word models, as a fraction of the mean variance of all the
         features (so it does not depend on the feature units): 0.2, about 100 ΔE² for
         the COIL colour features.
+    components : int or "bic"
+        Gaussians per refined word (``refine="em"``; :func:`~.classifier.mixture_words`):
+        1 (both configs), an integer, or ``"bic"``: 1 to 3 per word, chosen by the
+        Bayesian information criterion on the features the word wins. A word whose
+        examples form separate clusters ("warm": reds and yellows; "cool": greens and
+        blues) is then several Gaussians. On COIL-100 it did not help (BIC: colour words
+        66.8 -> 65.8 % and 67.1 -> 63.2 % on two cross-validation splits, warm / cool /
+        neutral 67.4 -> 70.5 % and 73.4 -> 69.7 %; ``bench/results/semantics.md``).
     uncertain : float
         Posterior below which a feature is "uncertain" (robot-to-human questions, §4.4).
     seed : int
@@ -337,6 +353,7 @@ class WordLearner:
         aside_overlap: float | None = None,
         refine: str | None = "config",
         shrink: float | None = None,
+        components: int | str | None = None,
         uncertain: float = 0.6,
         seed: int = 0,
     ) -> None:
@@ -370,6 +387,7 @@ class WordLearner:
         self.aside_overlap = aside_overlap
         self.refine = refine
         self.shrink = shrink
+        self.components = components
         self.uncertain = uncertain
         self.seed = seed
         self.observations_: list[Observation] = []
@@ -382,7 +400,7 @@ class WordLearner:
             "reject", "min_share", "var_floor", "singletons", "learn_thresholds", "shared_pool",
             "classifier", "bandwidth", "views", "score", "consistency", "explain_away",
             "log_margin", "support", "useful", "covariance", "set_aside", "aside_overlap",
-            "refine", "shrink", "uncertain", "seed",
+            "refine", "shrink", "components", "uncertain", "seed",
         ]
         return {k: getattr(self, k) for k in keys}
 
@@ -396,7 +414,7 @@ class WordLearner:
             "seed_weighted", "min_share", "var_floor", "singletons", "learn_thresholds",
             "shared_pool", "classifier", "bandwidth", "views", "score",
             "consistency", "explain_away", "log_margin", "support", "useful", "covariance",
-            "set_aside", "aside_overlap", "shrink",
+            "set_aside", "aside_overlap", "shrink", "components",
         ):
             if getattr(self, k) is not None:
                 p[k] = getattr(self, k)
@@ -450,6 +468,10 @@ class WordLearner:
         sh = p["shrink"]
         if isinstance(sh, bool) or not isinstance(sh, (int, float)) or not sh >= 0:
             raise ParameterError(f"shrink must be a number >= 0, got {sh!r}")
+        check_components(p["components"])
+        if p["components"] != 1 and p["refine"] != "em":
+            raise ParameterError("components other than 1 need refine='em' (the "
+                                 "components are fitted by the EM refinement)")
         if p["proximity"] is not None and p["proximity"] <= 0:
             raise ParameterError(f"proximity must be > 0 or None, got {p['proximity']!r}")
         return p
@@ -526,7 +548,7 @@ class WordLearner:
             res2.evaluations += res.evaluations
             res = res2
         if p["refine"] == "em":
-            said, fitted = self._refine_em(p, corpus, best)
+            said, fitted = self._refine_em(p, corpus, best, self.seed)
         else:
             said, fitted = problem.describe_all(best)
         self.words_ = list(corpus.words)
@@ -600,12 +622,13 @@ class WordLearner:
         return out
 
     @staticmethod
-    def _refine_em(p: dict, corpus: Corpus, best: np.ndarray):
+    def _refine_em(p: dict, corpus: Corpus, best: np.ndarray, seed: int = 0):
         """The word models refined by EM from the belief ``best`` (``refine="em"``): the
         classifier and the words it says about every observation (Q, K)."""
         clf = mixture_words(
             corpus.X, corpus.allowed, corpus.w, labels=best, shrink=p["shrink"],
-            iters=EM_ITERS, var_floor=p["var_floor"], reject=p["reject"],
+            iters=EM_ITERS, components=p["components"], seed=seed,
+            var_floor=p["var_floor"], reject=p["reject"],
             min_share=p["min_share"], learn_thresholds=p["learn_thresholds"],
             views=p["views"], log_margin=p["log_margin"],
         )
