@@ -87,7 +87,12 @@ import cv2
 import numpy as np
 from threadpoolctl import threadpool_limits  # a dependency of scikit-learn
 
-from .detectors.keypoints import KeypointDetector, draw_detections, train_object
+from .detectors.keypoints import (
+    KeypointDetector,
+    draw_detections,
+    exclusive_detections,
+    train_object,
+)
 from .errors import DatasetError, ParameterError
 from .extraction import PERCEPTION_SIDE, Fragment, extract_objects_scaled
 from .grouping import FragmentGrouper
@@ -294,6 +299,32 @@ def _evaluate(det: KeypointDetector | None, gid_obj: dict[int, int], tests,
         "ms_per_frame_p95": round(float(np.percentile(ms, 95)), 1) if ms else 0.0,
         "per_object_hits": {str(o): f"{hits[o]}/{n_pos[o]}" for o in learned},
     }
+
+
+def _evaluate_exclusive(det: KeypointDetector, gid_obj: dict[int, int], tests,
+                        learned: list[int], record: list) -> dict:
+    """:func:`_evaluate` of ``det`` as it is (with its ``exclusive`` rule), and under
+    ``"without_exclusive"`` the same measures with every detection kept. Both come from
+    one pass over the tests (the rule applied to the recorded detections afterwards), so
+    they differ by the rule alone, not by RANSAC's draws. ``record`` receives the
+    detections the rule keeps."""
+    share = det.exclusive
+    if share is None:
+        return _evaluate(det, gid_obj, tests, learned, record=record)
+    raw: list = []
+    det.exclusive = None
+    try:
+        every = _evaluate(det, gid_obj, tests, learned, record=raw)
+    finally:
+        det.exclusive = share
+    record.extend(exclusive_detections(ds, share) for ds in raw)
+    out = _evaluate(det, gid_obj, tests, learned, detections=record)
+    out["ms_per_frame_mean"] = every["ms_per_frame_mean"]
+    out["ms_per_frame_p95"] = every["ms_per_frame_p95"]
+    out["exclusive"] = share
+    out["without_exclusive"] = {k: every[k] for k in (
+        "detection_pct", "false_positive_pct", "false_positives")}
+    return out
 
 
 def _inlier_sweep(gid_obj: dict[int, int], tests, learned: list[int], record: list) -> dict:
@@ -507,7 +538,7 @@ def _run_pipeline(kind, learn_scenes, tests, learned, views, config, p, min_memb
     for method in methods:
         det, gid_obj = _train_detectors(grouper, big, method)
         rec: list = []
-        res["detectors"][method] = _evaluate(det, gid_obj, tests, learned, record=rec)
+        res["detectors"][method] = _evaluate_exclusive(det, gid_obj, tests, learned, rec)
         res["detectors"][method]["by_min_inliers"] = _inlier_sweep(gid_obj, tests, learned,
                                                                   rec)
         dets[method] = (det, gid_obj)
@@ -1101,6 +1132,12 @@ def _markdown(r: dict, methods) -> str:
                          f"{op_['detection_pct']} ({op_['objects']}) |")
         lines.append(f"| {m}: false positives (% of image x object pairs) | 0.5 | "
                      f"{fd['false_positive_pct']} | {od['false_positive_pct']} |")
+        if "without_exclusive" in fd:
+            fw, ow = fd["without_exclusive"], od.get("without_exclusive", {})
+            lines.append(f"| {m} keeping every detection (no `exclusive` rule): detection / "
+                         f"false positives (%) | 90.3 / 0.5 | {fw['detection_pct']} / "
+                         f"{fw['false_positive_pct']} | {ow.get('detection_pct', '–')} / "
+                         f"{ow.get('false_positive_pct', '–')} |")
         for k, v in fd.get("by_min_inliers", {}).items():
             ov = od.get("by_min_inliers", {}).get(k, {})
             lines.append(f"| {m} with >= {k} inliers: detection / false positives (%) | "

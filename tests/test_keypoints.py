@@ -856,3 +856,51 @@ def test_ivf_index_exact_with_code_dims_not_a_multiple_of_four():
         idx, _ = _IVFIndex(X, probes=10_000, code_dims=dims, extra=800).knnSearch(Q, 5)
         np.testing.assert_array_equal(idx, ref_i)
 
+
+def test_inside_polygon_even_odd():
+    from curiosa.detectors.keypoints import _inside
+
+    square = np.array([[0, 0], [10, 0], [10, 10], [0, 10]], np.float32)
+    pts = np.array([[5, 5], [15, 5], [-1, 5], [5, 11], [9.5, 0.5]], np.float32)
+    assert _inside(pts, square).tolist() == [True, False, False, False, True]
+    tilted = np.array([[5, 0], [10, 5], [5, 10], [0, 5]], np.float32)  # a diamond
+    assert _inside(np.array([[5, 5], [1, 1], [9, 9]], np.float32), tilted).tolist() == [
+        True,
+        False,
+        False,
+    ]
+
+
+def test_a_weaker_detection_on_a_stronger_ones_object_is_dropped(sift):
+    """Two groups of one object found at once, the weaker template projecting its outline
+    above the object (as in the simulator, where a group's fragments took in the wall
+    behind): ``exclusive`` drops it, since its keypoints lie on the stronger detection's
+    object. Real detections of two different objects are both kept."""
+    from dataclasses import replace
+
+    from curiosa.detectors.keypoints import exclusive_detections
+
+    s = scene(16, 30, 1, 0, seed=5)
+    found = {d.label: d for d in sift.detect(s.image)}
+    assert {16, 1} <= set(found)
+    mug = found[16]
+    assert mug.points.shape == (mug.inliers, 2)
+    h = mug.bbox[3]
+    dup = replace(
+        mug,
+        label=99,
+        inliers=mug.inliers - 5,
+        outline=mug.outline - np.array([0, h / 2], np.float32),
+    )
+    assert [d.label for d in exclusive_detections([mug, dup], 0.5)] == [16]
+    assert [d.label for d in exclusive_detections([mug, found[1]], 0.5)] == [16, 1]
+    # the detector applies it: the same scene gives the same two objects
+    assert sift.exclusive == 0.5  # the default
+    every = KeypointDetector("sift", budget_ms=None, exclusive=None)
+    for m in sift.models.values():
+        every.add(m)
+    assert sorted(d.label for d in every.detect(s.image)) == sorted(found)
+    with pytest.raises(ParameterError, match="exclusive"):
+        KeypointDetector(exclusive=0.0)
+    with pytest.raises(ParameterError, match="exclusive"):
+        KeypointDetector(exclusive=1.5)
