@@ -12,7 +12,10 @@
 3. the learning curve of Fig. 38 (learner and nearest-centroid baseline);
 4. fit time of the 38 objects on one core (BLAS limited to one thread);
 5. the WCS chart named by the learners fitted on all 38 objects (Fig. 36);
-6. descriptions of the untagged objects (``tags-excluded.csv``: never scored).
+6. descriptions of the untagged objects (``tags-excluded.csv``: never scored);
+7. the ablations of the default learner: features and views, the EM refinement's ridge,
+   Gaussians per word (``components``, also on a second split), how the GA scores a
+   belief.
 
 Results go to ``OUT/semantics.json``, ``OUT/semantics.md``, ``OUT/semantics_curve.png``,
 ``OUT/semantics_wcs.png``.
