@@ -36,7 +36,14 @@ import numpy as np
 
 from .baselines import CentroidBaseline, CooccurrenceBaseline, MixtureBaseline, PrototypeOracle
 from .coil import COIL_FEATURES, default_coil_dir, feature_space, object_features
-from .experiments import CoilData, cross_validate, learning_curve, plot_learning_curve, wcs_chart
+from .experiments import (
+    CoilData,
+    cross_validate,
+    fit_on,
+    learning_curve,
+    plot_learning_curve,
+    wcs_chart,
+)
 from .learner import LEARNER_CONFIGS, WordLearner
 
 TARGETS = {
@@ -268,16 +275,12 @@ def run(
         plot_learning_curve(curves, out / "semantics_curve.png")
         final: dict[str, WordLearner] = {}
         timing = {}
+        every = range(len(data.objects))
         for task in ("colour", "temperature"):
             best = math.inf
             for _ in range(1 if quick else 3):
-                wl = WordLearner("default", seed=0)
-                for o in data.objects:
-                    x, w = data.features[o.number]
-                    wl.observe(x, o.words(task), w)
-                t0 = time.perf_counter()
-                wl.fit()
-                best = min(best, time.perf_counter() - t0)
+                wl, dt = fit_on(lambda: WordLearner("default", seed=0), data, every, task)
+                best = min(best, dt)
             final[task] = wl
             timing[task] = {"fit_seconds": best, "fitness": wl.fitness_,
                             "generations": len(wl.history_) - 1,
@@ -286,22 +289,13 @@ def run(
         for name, mk in (("co-occurrence counting", CooccurrenceBaseline),
                          ("nearest centroid", CentroidBaseline),
                          ("mixture by EM, no GA", MixtureBaseline)):
-            m = mk()
-            for o in data.objects:
-                x, w = data.features[o.number]
-                m.observe(x, o.colours, w)
-            t0 = time.perf_counter()
-            m.fit()
-            timing[name] = {"fit_seconds": time.perf_counter() - t0}
+            timing[name] = {"fit_seconds": fit_on(mk, data, every, "colour")[1]}
         res["timing"] = timing
         # how many Gaussians BIC gives each word, fitted on all tagged objects
         res["components_fitted"] = {}
         for task in ("colour", "temperature"):
-            wl = WordLearner("default", seed=0, components="bic")
-            for o in data.objects:
-                x, w = data.features[o.number]
-                wl.observe(x, o.words(task), w)
-            wl.fit()
+            wl, _ = fit_on(lambda: WordLearner("default", seed=0, components="bic"), data,
+                            every, task)
             owner = getattr(wl.classifier_, "owner_", np.arange(len(wl.words_)))
             n = np.bincount(owner, minlength=len(wl.words_))
             res["components_fitted"][task] = dict(zip(wl.words_, n.tolist(), strict=True))

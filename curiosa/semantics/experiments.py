@@ -34,6 +34,7 @@ from .coil import (
 __all__ = [
     "CoilData",
     "cross_validate",
+    "fit_on",
     "learning_curve",
     "load_wcs",
     "wcs_names",
@@ -74,7 +75,9 @@ class CoilData:
         return sorted({w for o in self.objects for w in o.words(task)})
 
 
-def _fit_on(make_model: Callable, data: CoilData, idx, task: str):
+def fit_on(make_model: Callable, data: CoilData, idx, task: str):
+    """A fresh ``make_model()`` given the objects ``idx`` (their ``task`` words) and
+    fitted: (model, seconds of ``fit`` alone)."""
     m = make_model()
     for i in idx:
         o = data.objects[i]
@@ -129,7 +132,7 @@ def cross_validate(
         for f in np.array_split(perm, folds):
             test = set(int(i) for i in f)
             train = [int(i) for i in perm if int(i) not in test]
-            m, dt = _fit_on(make_model, data, train, task)
+            m, dt = fit_on(make_model, data, train, task)
             fit_t.append(dt)
             for i in sorted(test):
                 truth = data.objects[i].words(task)
@@ -204,7 +207,7 @@ def learning_curve(
         pool, test = perm[: n // 2], perm[n // 2 :]
         for e in range(1, exposures + 1):
             train = _pick_exposures(data.objects, pool, e, rng, task)
-            m, _ = _fit_on(lambda s=seed + r: make_model(s), data, train, task)
+            m, _ = fit_on(lambda s=seed + r: make_model(s), data, train, task)
             ok = sum(_describe(m, data, i) == data.objects[i].words(task) for i in test)
             acc[r, e - 1] = ok / len(test)
             size[r, e - 1] = len(train)
