@@ -162,7 +162,7 @@ def test_a_learner_saved_before_the_refinement_still_loads():
         wl.observe(x, words, w)
     wl.fit()
     d = json.loads(wl.to_bytes())
-    for k in ("refine", "shrink"):
+    for k in ("refine", "shrink", "components"):  # components: session 15
         del d["params"][k]
     del d["state"]["classifier"]["ridge"]
     old = WordLearner.from_dict(d)
