@@ -35,13 +35,22 @@ from pathlib import Path
 import numpy as np
 
 from .baselines import CentroidBaseline, CooccurrenceBaseline, MixtureBaseline, PrototypeOracle
-from .coil import COIL_FEATURES, default_coil_dir, feature_space, object_features
+from .coil import (
+    COIL_FEATURES,
+    COLOUR_WORDS,
+    default_coil_dir,
+    feature_space,
+    object_features,
+)
 from .experiments import (
     CoilData,
     cross_validate,
     fit_on,
     learning_curve,
     plot_learning_curve,
+    resubstitution,
+    tag_visibility,
+    view_split,
     wcs_chart,
 )
 from .learner import LEARNER_CONFIGS, WordLearner
@@ -161,6 +170,7 @@ def run(
                 log(f"{task:11s} {name:24s} exact {100 * r['exact']:.1f} %"
                     f"  fit {r['fit_seconds']:.2f} s")
         res["cv"] = cv
+        res["ceiling"] = _ceiling(models, data, coil_dir, 2 if quick else 5, log)
         variants = {
             "every feature names its word (thesis rule)": dict(
                 learn_thresholds=False, min_share=0.0, reject=None
@@ -319,6 +329,73 @@ def run(
     return res, final
 
 
+def _ceiling(models: dict, data: CoilData, coil_dir, repeats: int, log) -> dict:
+    """What these tags, images and features allow: resubstitution (fitted on every
+    object, the same objects described), the thesis's wording of the split (images in
+    halves, views of every object on both sides), and for the objects the default
+    learner misdescribes even after learning them, the share of their pixels in each
+    word's colour window."""
+    out: dict = {"resubstitution": {}, "view_split": {}}
+    for task in ("colour", "temperature"):
+        for name in (DEFAULT, MIXTURE, "hand-made belief (oracle, not a learner)"):
+            if task == "temperature" and name.startswith("hand-made"):
+                continue
+            r = resubstitution(models[name], data, task)
+            out["resubstitution"].setdefault(name, {})[task] = r
+            log(f"resubstitution {task:11s} {name:24s} {100 * r['exact']:.1f} %")
+        for unit in ("object", "image"):
+            r = view_split(models[DEFAULT], task, unit, repeats, coil_dir=coil_dir)
+            out["view_split"].setdefault(unit, {})[task] = r
+            log(f"views split in halves, per {unit}, {task}: {100 * r['exact']:.1f} %")
+    # the same learner on features read from the pixels instead of the segments' means
+    pix = CoilData.load_pixels(coil_dir)
+    out["pixels"] = {}
+    for task in ("colour", "temperature"):
+        r = resubstitution(models[DEFAULT], pix, task)
+        c = cross_validate(models[DEFAULT], pix, task, 5, repeats)
+        out["pixels"][task] = {"resubstitution": r, "exact": c["exact"],
+                               "exact_sd": c["exact_sd"]}
+        log(f"pixel features {task:11s} resubstitution {100 * r['exact']:.1f} %, "
+            f"cross-validation {100 * c['exact']:.1f} %")
+    wrong = sorted({e[0] for task in ("colour", "temperature")
+                    for e in out["resubstitution"][DEFAULT][task]["errors"]})
+    tags = {o.number: o for o in data.objects}
+    vis = tag_visibility([o.number for o in data.objects], coil_dir=coil_dir)
+    out["windows"] = _window_oracle(data, vis)
+    log(f"resubstitution colour      colour windows, best share per word "
+        f"{100 * out['windows']['exact']:.1f} %")
+    out["visibility"] = [
+        {"object": n, "tags": list(tags[n].words("colour")),
+         "said": next((e[2] for e in out["resubstitution"][DEFAULT]["colour"]["errors"]
+                       if e[0] == n), list(tags[n].words("colour"))),
+         "shares": vis[n]}
+        for n in wrong
+    ]
+    return out
+
+
+def _window_oracle(data: CoilData, vis: dict[int, dict[str, float]]) -> dict:
+    """Resubstitution of the simplest reading of the pixels: a word is said when the
+    share of the object's pixels in its colour window reaches a threshold, the threshold
+    of each word chosen on all objects to misdescribe the fewest (an oracle)."""
+    words = list(COLOUR_WORDS)
+    share = np.array([[vis[o.number][w] for w in words] for o in data.objects])
+    tagged = np.array([[w in o.words("colour") for w in words] for o in data.objects])
+    said = np.zeros_like(tagged)
+    per_word = {}
+    for j, w in enumerate(words):
+        cands = np.unique(np.concatenate([[0.0, np.inf], share[:, j]]))
+        errs = [int(np.sum((share[:, j] >= t) != tagged[:, j])) for t in cands]
+        t = cands[int(np.argmin(errs))]
+        said[:, j] = share[:, j] >= t
+        per_word[w] = {"threshold": float(t) if np.isfinite(t) else None,
+                       "errors": min(errs),
+                       "tagged": int(tagged[:, j].sum())}
+    exact = np.all(said == tagged, axis=1)
+    return {"exact": float(exact.mean()), "per_word": per_word, "objects": len(exact),
+            "wrong": [o.number for o, e in zip(data.objects, exact, strict=True) if not e]}
+
+
 def _json_default(o):
     if isinstance(o, (np.integer,)):
         return int(o)
@@ -349,6 +426,78 @@ def _describe_untagged(final: dict[str, WordLearner], coil_dir=None) -> list[dic
                 "temperature": [t for t, _ in final["temperature"].describe(x, w)],
             })
     return out
+
+
+def _ceiling_markdown(ce: dict) -> list[str]:
+    rs, vs = ce["resubstitution"], ce["view_split"]
+    L = ["## What these tags, images and features allow", "",
+         "Cross-validation asks for objects never seen. Easier protocols and two oracles "
+         "show how much of the gap to the thesis is generalisation and how much is in "
+         "the tags and features. *Resubstitution*: fitted on all 38 objects (12 views "
+         "each), the same objects described. *Features from the pixels* "
+         "(`curiosa.semantics.coil.pixel_features`): the object's pixels binned and "
+         "merged into colour clusters instead of the segments' means, so that a thin "
+         "print keeps its own colour. *Views split in halves*: the thesis's wording of "
+         "§4.6.1 (\"the available images of objects were divided randomly into two "
+         "equally large sets\"): the 456 images split at random, every object having "
+         "views on both sides; per object (its learning views one observation, its "
+         "test views one description) or per image (every view observed and described "
+         "on its own); default learner, "
+         f"{next(iter(vs.values()))['colour']['repeats']} random splits.", "",
+         "| protocol | model | colour words | warm / cool / neutral |",
+         "| --- | --- | --- | --- |"]
+    for name, row in rs.items():
+        t = row.get("temperature")
+        L.append(f"| resubstitution | {name} | {_pct(row['colour']['exact'])} | "
+                 f"{_pct(t['exact']) if t else '–'} |")
+    px = ce.get("pixels")
+    if px:
+        L.append(f"| resubstitution | {DEFAULT}, features from the pixels "
+                 f"(`pixel_features`) | {_pct(px['colour']['resubstitution']['exact'])} | "
+                 f"{_pct(px['temperature']['resubstitution']['exact'])} |")
+        L.append(f"| cross-validation (as above) | {DEFAULT}, features from the pixels | "
+                 f"{_pct(px['colour']['exact'])} ± {100 * px['colour']['exact_sd']:.1f} | "
+                 f"{_pct(px['temperature']['exact'])} ± "
+                 f"{100 * px['temperature']['exact_sd']:.1f} |")
+    wo = ce.get("windows")
+    if wo:
+        L.append("| resubstitution | colour windows written by hand, the best share "
+                 f"threshold per word (oracle) | {_pct(wo['exact'])} | – |")
+    for unit, row in vs.items():
+        L.append(f"| views split in halves, per {unit} | {DEFAULT} | "
+                 f"{_pct(row['colour']['exact'])} ± {100 * row['colour']['exact_sd']:.1f} | "
+                 f"{_pct(row['temperature']['exact'])} ± "
+                 f"{100 * row['temperature']['exact_sd']:.1f} |")
+    words = list(next(iter(ce["visibility"]), {}).get("shares", {}))
+    L += ["", "The objects the default learner misdescribes after learning them "
+          "(resubstitution, colour words or temperature), and what their pixels show: "
+          "the largest share over the annotator's views (0°, 120°, 240°) of the object's "
+          "pixels whose own CIELAB colour lies in each word's window "
+          "(`curiosa.semantics.coil.WORD_WINDOWS`: black L* < 30 and C* < 20; gray "
+          "30-70, C* < 12; white above 70, C* < 15; red, yellow, green, blue by hue "
+          "angle with chroma above 20 / 30 / 10 / 10; the shaded side of a white object "
+          "counts as gray). Tagged colours in bold.", "",
+          "| object | tags | said (colour, resubstitution) | " + " | ".join(words) + " |",
+          "| --- | --- | --- | " + " | ".join("---:" for _ in words) + " |"]
+    for v in ce["visibility"]:
+        cells = [(f"**{100 * v['shares'][w]:.1f}**" if w in v["tags"]
+                  else f"{100 * v['shares'][w]:.1f}") for w in words]
+        L.append(f"| {v['object']} | {' '.join(v['tags'])} | {' '.join(v['said'])} | "
+                 + " | ".join(cells) + " |")
+    if wo:
+        hard = [f"{w}: {v['errors']} objects wrong at the best threshold "
+                f"({v['tagged']} tagged {w}"
+                + ("; best is never to say it" if v["threshold"] is None else "") + ")"
+                for w, v in wo["per_word"].items() if v["errors"]]
+        L += ["", "The words whose tags no threshold on the share of their colour's pixels "
+              "reproduces (the window oracle above, on all 38 objects): "
+              + "; ".join(hard) + ". Whatever the thresholds, at least "
+              f"{max(v['errors'] for v in wo['per_word'].values())} objects are then "
+              "misdescribed on one word alone: such a rule cannot describe more than "
+              f"{_pct(1 - max(v['errors'] for v in wo['per_word'].values()) / wo['objects'])}"
+              f" of the {wo['objects']} objects exactly, even on the objects it was "
+              "fitted to."]
+    return L + [""]
 
 
 def _pct(x: float) -> str:
@@ -408,6 +557,8 @@ def markdown(res: dict) -> str:
           "better or worse on held-out objects).", ""]
     L += ["", f"Thesis: 91 % (colours), 96 % (temperature). Targets: "
           f"{_pct(TARGETS['colour_exact'])}, {_pct(TARGETS['temperature_exact'])}.", ""]
+    if res.get("ceiling"):
+        L += _ceiling_markdown(res["ceiling"])
     L += ["## Per-word precision / recall (colour words, cross-validation)", "",
           "| word | support | " + " | ".join(cv["colour"]) + " |",
           "| --- | --- | " + " | ".join("---" for _ in cv["colour"]) + " |"]

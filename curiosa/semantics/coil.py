@@ -38,7 +38,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import DatasetError
+from ..errors import DatasetError, ParameterError
 
 __all__ = [
     "COLOUR_WORDS",
@@ -48,6 +48,10 @@ __all__ = [
     "default_coil_dir",
     "load_tags",
     "segment_features",
+    "object_mask",
+    "pixel_features",
+    "pixel_word_shares",
+    "WORD_WINDOWS",
     "image_features",
     "object_features",
     "rgb_to_lab",
@@ -96,6 +100,21 @@ HOLE_CHROMA = 6.0
 # Lightness normalisation of the "shade" feature space (feature_space).
 L_REF = 60.0
 L_DARK = 30.0
+
+# Generous CIELAB (D65) windows of the seven colour words for reading what an image shows
+# pixel by pixel (pixel_word_shares; the bench's "what the images show of the tags"):
+# (L* from, L* to, C*ab from, C*ab to, hue from, hue to) in degrees, the hue range
+# wrapping through 0 when "from" > "to". Greys by lightness; the chromatic words by hue
+# angle with a low chroma floor, so a dark or dull print still counts.
+WORD_WINDOWS: dict[str, tuple[float, float, float, float, float, float]] = {
+    "black": (0.0, 30.0, 0.0, 20.0, 0.0, 360.0),
+    "gray": (30.0, 70.0, 0.0, 12.0, 0.0, 360.0),
+    "white": (70.0, 101.0, 0.0, 15.0, 0.0, 360.0),
+    "red": (0.0, 101.0, 20.0, 1e9, 330.0, 45.0),
+    "yellow": (0.0, 101.0, 30.0, 1e9, 60.0, 105.0),
+    "green": (0.0, 101.0, 10.0, 1e9, 105.0, 200.0),
+    "blue": (0.0, 101.0, 10.0, 1e9, 200.0, 320.0),
+}
 
 # The two feature sets: "thesis" = CIELAB means of the segments, all views pooled;
 # "default" = shading-normalised chromaticity, lightness at half weight (k_L = 2 of
@@ -186,6 +205,14 @@ def segment_features(
     -------
     lab : (n, 3) float, area : (n,) float
     """
+    lab, cnt, keep = _segment_stats(image, labels, bg_l, bg_chroma, holes)
+    return lab[keep], cnt[keep]
+
+
+def _segment_stats(
+    image: np.ndarray, labels: np.ndarray, bg_l: float, bg_chroma: float, holes: bool
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """CIELAB mean, pixel count and "part of the object" flag of every label."""
     img = np.asarray(image)
     lab_ids = labels.ravel()
     n = int(lab_ids.max()) + 1
@@ -200,8 +227,67 @@ def segment_features(
     bg = border & (lab[:, 0] < bg_l) & (chroma < bg_chroma)
     if holes:
         bg |= (lab[:, 0] < HOLE_L) & (chroma < HOLE_CHROMA)
-    keep = ~bg & (cnt > 0)
-    return lab[keep], cnt[keep]
+    return lab, cnt, ~bg & (cnt > 0)
+
+
+def _segment_colours(image: np.ndarray, delta: float) -> np.ndarray:
+    """curiosa's segmentation with the parameters the colour features were measured with."""
+    from dataclasses import fields
+
+    from .. import segment
+    from ..config import PerceptionConfig
+
+    known = {f.name for f in fields(PerceptionConfig)}
+    params = {k: v for k, v in COLOUR_SEGMENTATION.items() if k in known}
+    return segment(image, delta=delta, **params)
+
+
+def object_mask(image: np.ndarray, *, delta: float = SEG_DELTA, holes: bool = True) -> np.ndarray:
+    """(H, W) bool: the pixels of a COIL view that belong to the object, by the
+    background rule of the colour features (the turntable, and with ``holes`` the
+    turntable seen through a handle, are not part of it)."""
+    labels = _segment_colours(image, delta)
+    _, _, keep = _segment_stats(image, labels, BG_L, BG_CHROMA, holes)
+    return keep[labels]
+
+
+def pixel_word_shares(
+    image: np.ndarray, words: Sequence[str] = COLOUR_WORDS, mask: np.ndarray | None = None
+) -> dict[str, float]:
+    """Share of the object's pixels whose own CIELAB colour lies in each word's
+    :data:`WORD_WINDOWS` (no segmentation, no learning: what the image shows).
+
+    Parameters
+    ----------
+    image : (H, W, 3) uint8 RGB
+    mask : (H, W) bool, optional
+        The object's pixels (default :func:`object_mask`).
+
+    Returns
+    -------
+    {word: share in [0, 1]}; the windows overlap nowhere but need not cover every colour.
+    """
+    from .._validate import as_rgb_image
+
+    img = as_rgb_image(image)
+    m = object_mask(img) if mask is None else np.asarray(mask, dtype=bool)
+    if m.shape != img.shape[:2]:
+        raise ParameterError(f"mask of shape {m.shape} for an image of {img.shape[:2]}")
+    if not m.any():
+        return dict.fromkeys(words, 0.0)
+    lab = rgb_to_lab(img[m].astype(float))
+    L = lab[:, 0]
+    c = np.hypot(lab[:, 1], lab[:, 2])
+    h = np.degrees(np.arctan2(lab[:, 2], lab[:, 1])) % 360.0
+    out = {}
+    for w in words:
+        if w not in WORD_WINDOWS:
+            raise ValueError(f"no colour window for the word {w!r}: {sorted(WORD_WINDOWS)}")
+        l_lo, l_hi, c_lo, c_hi, h_lo, h_hi = WORD_WINDOWS[w]
+        hue = (h >= h_lo) & (h < h_hi) if h_lo <= h_hi else (h >= h_lo) | (h < h_hi)
+        sel = (L >= l_lo) & (L < l_hi) & (c >= c_lo) & (c < c_hi) & hue
+        out[w] = float(sel.mean())
+    return out
 
 
 def feature_space(lab: np.ndarray, space: str = "lab", k_l: float = 1.0) -> np.ndarray:
@@ -294,14 +380,7 @@ def _feature_params(features: str, overrides: dict) -> dict:
 def _lab_segments(
     image: np.ndarray, delta: float, min_area: float, holes: bool
 ) -> tuple[np.ndarray, np.ndarray]:
-    from dataclasses import fields
-
-    from .. import segment
-    from ..config import PerceptionConfig
-
-    known = {f.name for f in fields(PerceptionConfig)}
-    params = {k: v for k, v in COLOUR_SEGMENTATION.items() if k in known}
-    labels = segment(image, delta=delta, **params)
+    labels = _segment_colours(image, delta)
     lab, area = segment_features(image, labels, holes=holes)
     if area.size == 0 or area.sum() <= 0:
         return np.zeros((0, 3)), np.zeros(0)
@@ -317,6 +396,56 @@ def _view_segments(
     from .. import load_image
 
     return _lab_segments(load_image(path), delta, min_area, holes)
+
+
+def pixel_features(
+    number: int,
+    views: Sequence[int] = tuple(range(0, 360, 30)),
+    *,
+    coil_dir: str | Path | None = None,
+    step: float = 4.0,
+    merge: float = 8.0,
+    min_area: float = 0.003,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Features of a COIL object from its pixels instead of its segments' means: the
+    object's pixels (:func:`object_mask`) in the default feature space, binned on a grid
+    of ``step`` units, the bins merged into clusters no wider than ``merge``
+    (:func:`merge_clusters`), clusters under ``min_area`` of a view dropped, then all
+    views pooled as :func:`object_features` pools them. A check on the segmentation: a
+    thin print that no segment mean shows keeps its own pixels here.
+
+    Returns
+    -------
+    x : (n, 3) cluster colours; weights : (n,) area shares summing to 1.
+    """
+    from .. import load_image
+
+    p = COIL_FEATURES["default"]
+    d = Path(coil_dir) if coil_dir is not None else default_coil_dir()
+    xs, ws = [], []
+    for g, v in enumerate(views):
+        path = d / f"obj{number}__{v}.png"
+        if not path.is_file():
+            raise DatasetError(f"missing COIL image {path}")
+        img = load_image(path)
+        m = object_mask(img)
+        if not m.any():
+            continue
+        x = feature_space(rgb_to_lab(img[m].astype(float)), p["space"], p["k_l"])
+        _, inv, cnt = np.unique(np.round(x / step).astype(int), axis=0, return_inverse=True,
+                                return_counts=True)
+        inv = inv.ravel()
+        mean = np.stack([np.bincount(inv, x[:, c]) for c in range(3)], axis=1) / cnt[:, None]
+        c, cw = merge_clusters(mean, cnt / cnt.sum(), merge)
+        keep = cw >= min_area
+        wv = np.zeros((int(keep.sum()), len(views)))
+        wv[:, g] = cw[keep] / cw[keep].sum() / len(views)
+        xs.append(c[keep])
+        ws.append(wv)
+    if not xs:
+        raise DatasetError(f"object {number}: no object pixel in the views {list(views)}")
+    c, cw = merge_clusters(np.concatenate(xs), np.concatenate(ws), merge)
+    return c, cw.sum(axis=1)
 
 
 def object_features(

@@ -7,6 +7,10 @@
   test half; for n = 1..13 the training set is drawn from the pool, in random order, an
   object being taken while one of its colours has been seen fewer than n times (capped at
   what the pool holds: black and gray name only two objects each); mean ± sd over runs;
+- :func:`resubstitution`, :func:`view_split` and :func:`tag_visibility`: what these tags,
+  images and features allow: the objects described after learning them, the thesis's
+  wording of the split (images, not objects, in halves), and the share of each object's
+  pixels in each word's colour window;
 - :func:`wcs_chart`: Fig. 36, every World Color Survey chip (CIELAB) named by the learner;
 - the same for warm / cool / neutral.
 """
@@ -22,6 +26,7 @@ import numpy as np
 
 from ..errors import DatasetError
 from .coil import (
+    COLOUR_WORDS,
     WORD_RGB,
     CoilObject,
     default_coil_dir,
@@ -29,6 +34,8 @@ from .coil import (
     lab_to_rgb,
     load_tags,
     object_features,
+    pixel_features,
+    pixel_word_shares,
 )
 
 __all__ = [
@@ -36,6 +43,9 @@ __all__ = [
     "cross_validate",
     "fit_on",
     "learning_curve",
+    "resubstitution",
+    "tag_visibility",
+    "view_split",
     "load_wcs",
     "wcs_names",
     "wcs_chart",
@@ -69,6 +79,16 @@ class CoilData:
             o.number: object_features(o.number, coil_dir=d, features=features, **kw)
             for o in objs
         }
+        return cls(objs, feats, time.perf_counter() - t0)
+
+    @classmethod
+    def load_pixels(cls, coil_dir: str | Path | None = None, **kw) -> CoilData:
+        """Features of every tagged object from its pixels (:func:`~.coil.pixel_features`
+        with ``kw``) instead of its segments."""
+        d = Path(coil_dir) if coil_dir is not None else default_coil_dir()
+        objs = load_tags(d)
+        t0 = time.perf_counter()
+        feats = {o.number: pixel_features(o.number, coil_dir=d, **kw) for o in objs}
         return cls(objs, feats, time.perf_counter() - t0)
 
     def words(self, task: str) -> list[str]:
@@ -163,6 +183,115 @@ def cross_validate(
         "folds": folds,
         "repeats": repeats,
     }
+
+
+def resubstitution(make_model: Callable, data: CoilData, task: str = "colour") -> dict:
+    """Fit on every object and describe the same objects: what the model can express
+    of the tags with these features (no generalisation asked).
+
+    Returns ``{"exact", "errors": [[object, tags, said], ...]}``."""
+    every = range(len(data.objects))
+    m, _ = fit_on(make_model, data, every, task)
+    errors = []
+    for i in every:
+        truth = data.objects[i].words(task)
+        said = _describe(m, data, i)
+        if said != truth:
+            errors.append([data.objects[i].number, list(truth), list(said)])
+    n = len(data.objects)
+    return {"exact": (n - len(errors)) / n, "errors": errors}
+
+
+def view_split(
+    make_model: Callable,
+    task: str = "colour",
+    unit: str = "object",
+    repeats: int = 5,
+    seed: int = 0,
+    views: Sequence[int] = tuple(range(0, 360, 30)),
+    coil_dir: str | Path | None = None,
+    features: str = "default",
+) -> dict:
+    """The thesis's wording of §4.6.1: *the images* split at random in two halves, one
+    to learn from and one to test on, so that other views of every test object are
+    learned (the spec and :func:`cross_validate` split *objects*).
+
+    Parameters
+    ----------
+    unit : {"object", "image"}
+        ``"object"``: an object's learning views form one observation, its test views
+        one description; ``"image"``: every view is an observation and is described
+        on its own.
+    repeats : int
+        Random splits (seeds ``seed``, ``seed + 1``, ...).
+
+    Returns
+    -------
+    dict with ``exact`` (mean over repeats), ``exact_sd``, ``exact_runs``, ``tests``
+    (descriptions scored per repeat).
+    """
+    if unit not in ("object", "image"):
+        raise ValueError(f"unit must be 'object' or 'image', got {unit!r}")
+    d = Path(coil_dir) if coil_dir is not None else default_coil_dir()
+    objs = load_tags(d)
+    views = list(views)
+    images = [(k, v) for k in range(len(objs)) for v in views]
+    accs, n_tests = [], 0
+    for r in range(repeats):
+        rng = np.random.default_rng(seed + r)
+        perm = rng.permutation(len(images))
+        learn = {images[int(i)] for i in perm[: len(images) // 2]}
+        m = make_model()
+        tests: list[tuple[int, list[int]]] = []
+        for k, o in enumerate(objs):
+            tr = [v for v in views if (k, v) in learn]
+            te = [v for v in views if (k, v) not in learn]
+            groups_tr = [tr] if unit == "object" else [[v] for v in tr]
+            for g in groups_tr:
+                if g:
+                    x, w = object_features(o.number, views=tuple(g), coil_dir=d,
+                                           features=features)
+                    m.observe(x, o.words(task), w)
+            tests += [(k, te)] if unit == "object" and te else [(k, [v]) for v in te
+                                                                 if unit == "image"]
+        m.fit()
+        ok = 0
+        for k, te in tests:
+            x, w = object_features(objs[k].number, views=tuple(te), coil_dir=d,
+                                   features=features)
+            said = tuple(sorted(word for word, _ in m.describe(x, w)))
+            ok += said == objs[k].words(task)
+        accs.append(ok / len(tests))
+        n_tests = len(tests)
+    return {"exact": float(np.mean(accs)), "exact_sd": float(np.std(accs)),
+            "exact_runs": [float(a) for a in accs], "tests": n_tests, "unit": unit,
+            "repeats": repeats}
+
+
+def tag_visibility(
+    numbers: Sequence[int],
+    words: Sequence[str] = COLOUR_WORDS,
+    views: Sequence[int] = (0, 120, 240),
+    coil_dir: str | Path | None = None,
+) -> dict[int, dict[str, float]]:
+    """For each object, the largest share of its pixels, over ``views`` (default: the
+    views the annotator looked at, ``TAGS.md``), whose colour lies in each word's
+    CIELAB window (:func:`~.coil.pixel_word_shares`): whether the images show a
+    tagged colour at all, before any segmentation or learning."""
+    from .. import load_image
+
+    d = Path(coil_dir) if coil_dir is not None else default_coil_dir()
+    out = {}
+    for n in numbers:
+        best = dict.fromkeys(words, 0.0)
+        for v in views:
+            path = d / f"obj{n}__{v}.png"
+            if not path.is_file():
+                raise DatasetError(f"missing COIL image {path}")
+            sh = pixel_word_shares(load_image(path), words)
+            best = {w: max(best[w], sh[w]) for w in words}
+        out[int(n)] = best
+    return out
 
 
 def _pick_exposures(objs: list[CoilObject], pool: list[int], n: int, rng, task: str):
