@@ -209,7 +209,7 @@ def raw_cascade_windows(cascades: dict[int, cv2.CascadeClassifier],
 #: The loop's largest chromaticity distance between a cascade's window and its group
 #: (``ObjectLearner(cascade_max_colour=...)``). Picked on a five-object simulator run; on
 #: the 20-object one (seed 0, 3 neighbours) it cut the false positives from 6.95 % to
-#: 0.43 % for 39.4 -> 38.3 % detection (README).
+#: 0.43 % for 39.4 -> 38.3 % detection (docs/objects.md).
 CASCADE_MAX_COLOUR = 0.6
 
 #: Share of a cascade window cut from each side before its colours are compared with the
@@ -309,6 +309,37 @@ def best_cascade_windows(raw: dict[int, np.ndarray], min_neighbours: int = 3,
     return keep
 
 
+def keypoints_hold_places(cascade_dets: list[CascadeDetection],
+                          keypoint_dets: list) -> list[CascadeDetection]:
+    """``cascade_dets`` without those whose window centre lies inside the outline of a
+    keypoint detection of another group.
+
+    One place shows one object (as among the cascades, :func:`best_cascade_windows`,
+    and among the keypoint detectors, ``KeypointDetector(exclusive=...)``), and a
+    keypoint detection, checked by a homography over many matched descriptors, holds its
+    place against a cascade, which sees grey-level shape only. A cascade of the same
+    group at that place says nothing new and is kept.
+
+    Parameters
+    ----------
+    cascade_dets : list of CascadeDetection
+    keypoint_dets : list of curiosa.detectors.keypoints.Detection
+        With ``outline`` (4, 2) in frame coordinates.
+    """
+    from .detectors.keypoints import _inside
+
+    if not keypoint_dets:
+        return list(cascade_dets)
+    kept = []
+    for c in cascade_dets:
+        centre = np.asarray([c.center], dtype=float)
+        if any(k.label != c.label and bool(_inside(centre, np.asarray(k.outline, float))[0])
+               for k in keypoint_dets):
+            continue
+        kept.append(c)
+    return kept
+
+
 def load_cascade(xml: str | bytes) -> cv2.CascadeClassifier:
     """A ``cv2.CascadeClassifier`` read from OpenCV cascade XML held in memory.
 
@@ -363,12 +394,15 @@ class ObjectLearner:
         A cascade's window counts when more than this many raw windows group around it
         (OpenCV's ``minNeighbors``; :func:`best_cascade_windows`). Higher is stricter:
         on the simulator (seed 0, with the colour filter) 3 / 12 / 24 give 38 / 23 / 15 %
-        detection at 0.43 / 0.14 / 0.02 % false positives (README).
+        detection at 0.43 / 0.14 / 0.02 % false positives (docs/objects.md).
     cascade_max_colour : float or None, default 0.6
         Drop a cascade's window whose chromaticity histogram is farther than this from its
         group's (histogram-intersection distance in (0, 1], :data:`CASCADE_MAX_COLOUR`): a
         cascade sees grey levels only, so it fires on other objects of the object's
         shape; None (or 1) keeps every window, as the thesis does.
+    keypoints_first : bool, default True
+        Drop a cascade's window centred inside the outline of another group's keypoint
+        detection in the same frame (:func:`keypoints_hold_places`).
     threads : int, default 2
         Threads of the keypoint matching.
     perception_side : int or None, default 320
@@ -376,8 +410,8 @@ class ObjectLearner:
         320 x 240), the fragments are cut from the full frame and the detectors learn
         from it and search it (:func:`curiosa.extract_objects_scaled`). On the
         simulator, SIFT found 72.8 / 45.6 % of the held-out views from 640 x 480 frames,
-        against 57.8 / 30.6 % from 320 x 240 ones (seeds 0 / 1, README). None: everything
-        at the frame's own size.
+        against 57.8 / 30.6 % from 320 x 240 ones (seeds 0 / 1, docs/objects.md). None:
+        everything at the frame's own size.
 
     Attributes
     ----------
@@ -395,6 +429,7 @@ class ObjectLearner:
                  cascade: bool = False, cascade_params: dict | None = None,
                  cascade_neighbours: int = 3,
                  cascade_max_colour: float | None = CASCADE_MAX_COLOUR,
+                 keypoints_first: bool = True,
                  threads: int = 2, perception_side: int | None = PERCEPTION_SIDE) -> None:
         if min_members < 1:
             raise ParameterError(f"min_members must be >= 1, got {min_members!r}")
@@ -428,6 +463,7 @@ class ObjectLearner:
             raise ParameterError(
                 f"cascade_max_colour must be in (0, 1] or None, got {cascade_max_colour!r}")
         self.cascade_max_colour = cascade_max_colour
+        self.keypoints_first = bool(keypoints_first)
         self.cascade_params = (check_cascade_params(cascade_params) if self.cascade
                                else {**LOOP_CASCADE_PARAMS, **(cascade_params or {})})
         self.detector = KeypointDetector(method, budget_ms=budget_ms, threads=threads)
@@ -476,7 +512,7 @@ class ObjectLearner:
     def _cascade_negatives(self, group_id: int) -> list[np.ndarray]:
         # the recent frames are kept in RAM only, so there are none after a restart;
         # the other objects' fragments come from the memory. Measured in
-        # `bench objects --group-cascades` (README).
+        # `bench objects --group-cascades` (docs/objects.md).
         grouper = self.memory.grouper
         return cascade_negatives(
             self._negatives.get(group_id, ()), self._background, grouper.group(group_id),
@@ -524,6 +560,8 @@ class ObjectLearner:
         t0 = time.perf_counter()
         dets = self.detector.detect(image) if len(self.detector) else []
         cdets = self.detect_cascades(image)
+        if self.keypoints_first:
+            cdets = keypoints_hold_places(cdets, dets)
         t1 = time.perf_counter()
         frags = extract_objects_scaled(image, self.p, config=self.config,
                                        max_side=self.perception_side)

@@ -52,7 +52,9 @@ Measures
   Variants (:data:`CASCADE_VARIANTS`): without the colour filter ("no-filter"); without
   it and a shared place to the most windows ("by-neighbours", session 7's rule). Hits
   and false positives as for the keypoints. Also "SIFT or cascade": the union of both
-  detectors' reports.
+  detectors' reports, where, as in the learning loop, a cascade window centred inside
+  another group's keypoint detection is dropped
+  (:func:`curiosa.learning.keypoints_hold_places`; "every-place": kept).
 * Two pipelines: **full** (curiosa's extraction -> grouping -> detectors, unsupervised) and
   **oracle extraction** (the target's true cut-out is the only fragment: grouping and
   detectors measured free of the extraction's current quality).
@@ -102,6 +104,7 @@ from .learning import (
     CASCADE_OTHER_FRAMES,
     cascade_negatives,
     check_cascade_params,
+    keypoints_hold_places,
 )
 from .parallel import parallel_map
 from .robot import Context, SimulatedWorld, object_catalogue  # pybullet loads on first use
@@ -482,15 +485,23 @@ def _cascade_measures(grouper, big, learn_scenes, tests, learned, params, keypoi
         k = f"{k}-{variant}" if variant else k
         res[f"cascade-{k}"] = r
         for method, (kp_gid_obj, kp_dets) in keypoint_runs.items():
-            both = [a + b for a, b in zip(kp_dets, dets, strict=True)]
+            # the loop's rule: a keypoint detection holds its place against the cascades
+            # of other groups (cascade labels are group ids too, so the two sets share
+            # one label space); "-every-place" keeps every cascade detection
+            both = [a + keypoints_hold_places(b, a) for a, b in zip(kp_dets, dets,
+                                                                    strict=True)]
             res[f"{method}+cascade-{k}"] = _evaluate(None, {**kp_gid_obj, **gid_obj}, tests,
                                                      learned, detections=both)
             if variant:
                 continue
+            every = [a + b for a, b in zip(kp_dets, dets, strict=True)]
+            res[f"{method}+cascade-{k}-every-place"] = _evaluate(
+                None, {**kp_gid_obj, **gid_obj}, tests, learned, detections=every)
             # stricter keypoints beside the cascades (the run's own detections, as in
             # :func:`_inlier_sweep`): the false positives of both add up
             for n in INLIER_SWEEP:
-                both = [[d for d in a if d.inliers >= n] + b
+                both = [[d for d in a if d.inliers >= n]
+                        + keypoints_hold_places(b, [d for d in a if d.inliers >= n])
                         for a, b in zip(kp_dets, dets, strict=True)]
                 res[f"{method}-i{n}+cascade-{k}"] = _evaluate(
                     None, {**kp_gid_obj, **gid_obj}, tests, learned, detections=both)
@@ -1195,6 +1206,9 @@ def _cascade_rows(f: dict, o: dict) -> list[str]:
             "": f", the loop's rule: colour distance ≤ {CASCADE_COLOUR_MAX}",
             "no-filter": ", without the colour filter",
             "by-neighbours": ", no colour filter, a shared place to the most windows",
+            "every-place": (f", the loop's rule: colour distance ≤ {CASCADE_COLOUR_MAX}; "
+                            "every cascade detection kept, also inside a keypoint "
+                            "detection of another group"),
         }[variant]
         kp, _, inl = name.split("+")[0].partition("-i")
         kp = f"{kp} with >= {inl} inliers" if inl else kp

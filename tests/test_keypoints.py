@@ -904,3 +904,23 @@ def test_a_weaker_detection_on_a_stronger_ones_object_is_dropped(sift):
         KeypointDetector(exclusive=0.0)
     with pytest.raises(ParameterError, match="exclusive"):
         KeypointDetector(exclusive=1.5)
+
+
+def test_a_keypoint_detection_holds_its_place_against_the_cascades(sift):
+    """The learning loop's union of both detectors: a cascade window centred inside
+    another group's keypoint detection is dropped; the same group's, or one elsewhere,
+    is kept."""
+    from curiosa.learning import CascadeDetection, keypoints_hold_places
+
+    s = scene(16, 30, 1, 0, seed=5)
+    found = {d.label: d for d in sift.detect(s.image)}
+    mug, other = found[16], found[1]
+    x, y, w, h = mug.bbox
+    on_mug = CascadeDetection(7, (x + w // 4, y + h // 4, w // 2, h // 2), 30)
+    same = CascadeDetection(16, on_mug.bbox, 30)
+    ox, oy, ow, oh = other.bbox
+    elsewhere = CascadeDetection(7, (ox, oy, ow, oh), 30)  # another object's place
+    kept = keypoints_hold_places([on_mug, same, elsewhere], [mug])
+    assert kept == [same, elsewhere]
+    assert keypoints_hold_places([on_mug], []) == [on_mug]
+    assert keypoints_hold_places([elsewhere], [mug, other]) == []
