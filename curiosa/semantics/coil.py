@@ -265,7 +265,8 @@ def pixel_word_shares(
 
     Returns
     -------
-    {word: share in [0, 1]}; the windows overlap nowhere but need not cover every colour.
+    {word: share in [0, 1]}; the windows may overlap (a dark, dull green is black and
+    green) and need not cover every colour.
     """
     from .._validate import as_rgb_image
 
@@ -445,7 +446,8 @@ def pixel_features(
     if not xs:
         raise DatasetError(f"object {number}: no object pixel in the views {list(views)}")
     c, cw = merge_clusters(np.concatenate(xs), np.concatenate(ws), merge)
-    return c, cw.sum(axis=1)
+    w = cw.sum(axis=1)
+    return c, w / w.sum()  # a view without object pixels takes no share
 
 
 def object_features(
