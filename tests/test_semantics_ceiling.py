@@ -103,5 +103,7 @@ def test_view_split_protocols():
     assert obj["tests"] == 38  # every object has views on both sides of the split
     assert img["tests"] == 38 * 12 // 2
     assert 0.5 < obj["exact"] < 1.0 and 0.4 < img["exact"] < 1.0
-    with pytest.raises(ValueError, match="unit"):
+    with pytest.raises(ParameterError, match="unit"):
         view_split(MixtureBaseline, unit="scene")
+    with pytest.raises(ParameterError, match="repeats"):
+        view_split(MixtureBaseline, repeats=0)

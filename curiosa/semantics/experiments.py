@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import DatasetError
+from ..errors import DatasetError, ParameterError
 from .coil import (
     COLOUR_WORDS,
     WORD_RGB,
@@ -231,7 +231,9 @@ def view_split(
     (descriptions scored per repeat).
     """
     if unit not in ("object", "image"):
-        raise ValueError(f"unit must be 'object' or 'image', got {unit!r}")
+        raise ParameterError(f"unit must be 'object' or 'image', got {unit!r}")
+    if repeats < 1:
+        raise ParameterError(f"repeats must be >= 1, got {repeats!r}")
     d = Path(coil_dir) if coil_dir is not None else default_coil_dir()
     objs = load_tags(d)
     views = list(views)
@@ -252,8 +254,10 @@ def view_split(
                     x, w = object_features(o.number, views=tuple(g), coil_dir=d,
                                            features=features)
                     m.observe(x, o.words(task), w)
-            tests += [(k, te)] if unit == "object" and te else [(k, [v]) for v in te
-                                                                 if unit == "image"]
+            if unit == "object":
+                tests += [(k, te)] if te else []
+            else:
+                tests += [(k, [v]) for v in te]
         m.fit()
         ok = 0
         for k, te in tests:
