@@ -170,7 +170,7 @@ def run(
                 log(f"{task:11s} {name:24s} exact {100 * r['exact']:.1f} %"
                     f"  fit {r['fit_seconds']:.2f} s")
         res["cv"] = cv
-        res["ceiling"] = _ceiling(models, data, coil_dir, 2 if quick else 5, log)
+        res["ceiling"] = _ceiling(models, data, coil_dir, folds, 2 if quick else 5, log)
         variants = {
             "every feature names its word (thesis rule)": dict(
                 learn_thresholds=False, min_share=0.0, reject=None
@@ -329,7 +329,8 @@ def run(
     return res, final
 
 
-def _ceiling(models: dict, data: CoilData, coil_dir, repeats: int, log) -> dict:
+def _ceiling(models: dict, data: CoilData, coil_dir, folds: int, repeats: int,
+             log) -> dict:
     """What these tags, images and features allow: resubstitution (fitted on every
     object, the same objects described), the thesis's wording of the split (images in
     halves, views of every object on both sides), and for the objects the default
@@ -352,7 +353,7 @@ def _ceiling(models: dict, data: CoilData, coil_dir, repeats: int, log) -> dict:
     out["pixels"] = {}
     for task in ("colour", "temperature"):
         r = resubstitution(models[DEFAULT], pix, task)
-        c = cross_validate(models[DEFAULT], pix, task, 5, repeats)
+        c = cross_validate(models[DEFAULT], pix, task, folds, repeats)
         out["pixels"][task] = {"resubstitution": r, "exact": c["exact"],
                                "exact_sd": c["exact_sd"]}
         log(f"pixel features {task:11s} resubstitution {100 * r['exact']:.1f} %, "
@@ -489,14 +490,13 @@ def _ceiling_markdown(ce: dict) -> list[str]:
                 f"({v['tagged']} tagged {w}"
                 + ("; best is never to say it" if v["threshold"] is None else "") + ")"
                 for w, v in wo["per_word"].items() if v["errors"]]
+        worst = max(v["errors"] for v in wo["per_word"].values())
         L += ["", "The words whose tags no threshold on the share of their colour's pixels "
               "reproduces (the window oracle above, on all 38 objects): "
-              + "; ".join(hard) + ". Whatever the thresholds, at least "
-              f"{max(v['errors'] for v in wo['per_word'].values())} objects are then "
-              "misdescribed on one word alone: such a rule cannot describe more than "
-              f"{_pct(1 - max(v['errors'] for v in wo['per_word'].values()) / wo['objects'])}"
-              f" of the {wo['objects']} objects exactly, even on the objects it was "
-              "fitted to."]
+              + "; ".join(hard) + f". Whatever the thresholds, at least {worst} objects "
+              "are then misdescribed on one word alone: such a rule cannot describe more "
+              f"than {_pct(1 - worst / wo['objects'])} of the {wo['objects']} objects "
+              "exactly, even on the objects it was fitted to."]
     return L + [""]
 
 

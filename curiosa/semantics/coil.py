@@ -283,7 +283,8 @@ def pixel_word_shares(
     out = {}
     for w in words:
         if w not in WORD_WINDOWS:
-            raise ValueError(f"no colour window for the word {w!r}: {sorted(WORD_WINDOWS)}")
+            raise ParameterError(f"no colour window for the word {w!r}: "
+                                 f"{sorted(WORD_WINDOWS)}")
         l_lo, l_hi, c_lo, c_hi, h_lo, h_hi = WORD_WINDOWS[w]
         hue = (h >= h_lo) & (h < h_hi) if h_lo <= h_hi else (h >= h_lo) | (h < h_hi)
         sel = (L >= l_lo) & (L < l_hi) & (c >= c_lo) & (c < c_hi) & hue
