@@ -400,6 +400,12 @@ class ObjectLearner:
         group's (histogram-intersection distance in (0, 1], :data:`CASCADE_MAX_COLOUR`): a
         cascade sees grey levels only, so it fires on other objects of the object's
         shape; None (or 1) keeps every window, as the thesis does.
+    cascade_stages : int or None, default None
+        Run each cascade cut to its first this many stages
+        (:func:`curiosa.detectors.cascade.truncate_cascade`); the memory keeps every stage
+        trained, so this can change when the memory is reopened. Fewer stages find more
+        held-out views of the object and more clutter, which the colour filter
+        (``cascade_max_colour``) then rejects. None: every stage trained.
     keypoints_first : bool, default True
         Drop a cascade's window centred inside the outline of another group's keypoint
         detection in the same frame (:func:`keypoints_hold_places`).
@@ -429,6 +435,7 @@ class ObjectLearner:
                  cascade: bool = False, cascade_params: dict | None = None,
                  cascade_neighbours: int = 3,
                  cascade_max_colour: float | None = CASCADE_MAX_COLOUR,
+                 cascade_stages: int | None = None,
                  keypoints_first: bool = True,
                  threads: int = 2, perception_side: int | None = PERCEPTION_SIDE) -> None:
         if min_members < 1:
@@ -463,6 +470,12 @@ class ObjectLearner:
             raise ParameterError(
                 f"cascade_max_colour must be in (0, 1] or None, got {cascade_max_colour!r}")
         self.cascade_max_colour = cascade_max_colour
+        if cascade_stages is not None and (
+                isinstance(cascade_stages, bool)
+                or not isinstance(cascade_stages, int | np.integer) or cascade_stages < 1):
+            raise ParameterError(
+                f"cascade_stages must be an integer >= 1 or None, got {cascade_stages!r}")
+        self.cascade_stages = None if cascade_stages is None else int(cascade_stages)
         self.keypoints_first = bool(keypoints_first)
         self.cascade_params = (check_cascade_params(cascade_params) if self.cascade
                                else {**LOOP_CASCADE_PARAMS, **(cascade_params or {})})
@@ -480,12 +493,20 @@ class ObjectLearner:
         if self.cascade:
             for row in memory.detectors(CASCADE_KIND):
                 try:
-                    self.cascades[row["group_id"]] = load_cascade(row["data"])
+                    self.cascades[row["group_id"]] = self._load_cascade(row["data"])
                 except ParameterError:
                     raise ParameterError(
                         f"{memory.path}: the stored cascade of group {row['group_id']} "
                         "cannot be read by OpenCV"
                     ) from None
+
+    def _load_cascade(self, xml: str | bytes) -> cv2.CascadeClassifier:
+        """A stored cascade as this learner runs it (``cascade_stages``)."""
+        if self.cascade_stages is not None:
+            from .detectors.cascade import truncate_cascade
+
+            xml = truncate_cascade(xml, self.cascade_stages)
+        return load_cascade(xml)
 
     def _due(self) -> list[int]:
         out = []
@@ -602,7 +623,7 @@ class ObjectLearner:
             if m.templates:
                 self.detector.add(m)
         for gid, xml in self._new_cascades.items():
-            self.cascades[gid] = load_cascade(xml)
+            self.cascades[gid] = self._load_cascade(xml)
         t3 = time.perf_counter()
         return StepResult(image_id, len(frags), gids, dets, [m.label for m in new_models],
                           (t1 - t0) * 1000, (t2 - t1) * 1000, (t3 - t2) * 1000, cdets)

@@ -374,7 +374,7 @@ def _group_cascades(grouper, big: dict[int, int], learn_scenes, params: dict,
     (:func:`curiosa.learning.cascade_negatives`, as in the learning loop).
     The groups are trained in parallel on ``workers`` local dask processes (0: in this
     process) or on the cluster at ``scheduler``.
-    Returns ``{gid: cv2.CascadeClassifier}`` and a training report."""
+    Returns ``{gid: cv2.CascadeClassifier}``, a training report and ``{gid: XML}``."""
     from .learning import LOOP_CASCADE_PARAMS, load_cascade
 
     if other_frames is None:
@@ -407,11 +407,12 @@ def _group_cascades(grouper, big: dict[int, int], learn_scenes, params: dict,
                      negatives, kw))
     trained = parallel_map(_train_group_cascade, jobs, workers=workers, scheduler=scheduler,
                            desc="training cascades", progress=progress, scatter=True)
-    cascades, report = {}, {}
+    cascades, report, xmls = {}, {}, {}
     for (gid, *_), (xml, rep) in zip(jobs, trained, strict=True):
         cascades[gid] = load_cascade(xml)
         report[gid] = rep
-    return cascades, report
+        xmls[gid] = xml
+    return cascades, report, xmls
 
 
 #: The variants of the cascades' detection rule the bench reports: the learning loop's
@@ -421,6 +422,27 @@ def _group_cascades(grouper, big: dict[int, int], learn_scenes, params: dict,
 #: windows ("by-neighbours").
 CASCADE_VARIANTS = ("", "no-filter", "by-neighbours")
 CASCADE_COLOUR_MAX = CASCADE_MAX_COLOUR  # the loop's default
+
+#: Stricter colour thresholds of the loop's rule the bench also reports (variant
+#: ``c<d>``), and the stage counts each trained cascade is also cut to
+#: (:func:`curiosa.detectors.cascade.truncate_cascade`; variant ``s<n>``, with every
+#: colour threshold): one training gives these operating points. A cascade's later
+#: stages reject held-out views of the object along with the clutter; the colour filter
+#: is a cheaper way to reject the clutter.
+CASCADE_COLOUR_POINTS = (0.3, 0.4)
+CASCADE_STAGE_POINTS = (12, 16)
+
+
+def _variant_rule(variant: str) -> tuple[bool, float | None]:
+    """(settle a shared place by colour, largest colour distance or None) of a variant of
+    the cascades' rule: ``""``, ``"no-filter"``, ``"by-neighbours"``, ``"c<d>"``,
+    ``"s<n>"`` or ``"s<n>-c<d>"``."""
+    if variant == "by-neighbours":
+        return False, None
+    if variant == "no-filter":
+        return True, None
+    colours = [float(p[1:]) for p in variant.split("-") if p.startswith("c")]
+    return True, colours[0] if colours else CASCADE_COLOUR_MAX
 
 
 #: Which detector groups get a cascade: every one, as in the learning loop, or each
@@ -444,9 +466,10 @@ def _cascade_detections(cascades: dict, tests, chroma: dict, neighbours=CASCADE_
         t0 = time.perf_counter()  # all cascades and the rule of keys[0]
         raw = raw_cascade_windows(cascades, s.image)
         for i, (k, v) in enumerate(keys):
-            colour = {} if v == "by-neighbours" else dict(image=s.image, chroma=chroma)
-            out[(k, v)].append(best_cascade_windows(
-                raw, k, **colour, max_colour_distance=CASCADE_COLOUR_MAX if v == "" else None))
+            by_colour, max_colour = _variant_rule(v)
+            colour = dict(image=s.image, chroma=chroma) if by_colour else {}
+            out[(k, v)].append(best_cascade_windows(raw, k, **colour,
+                                                    max_colour_distance=max_colour))
             if i == 0:
                 ms.append((time.perf_counter() - t0) * 1000.0)
     return out, ms
@@ -461,7 +484,12 @@ def _cascade_measures(grouper, big, learn_scenes, tests, learned, params, keypoi
     first (loosest) threshold, for the gallery. A cascade for every detector group, as
     the learning loop trains them (``groups="all"``), or only for each learned object's
     largest group (``"largest"``; training is slow: about 1.5 minutes per cascade on one
-    core of this machine)."""
+    core of this machine). Variants (:data:`CASCADE_VARIANTS`, the stricter colours of
+    :data:`CASCADE_COLOUR_POINTS` and the stage counts of :data:`CASCADE_STAGE_POINTS`)
+    come from the same trained cascades."""
+    from .detectors.cascade import truncate_cascade
+    from .learning import load_cascade
+
     t0 = time.perf_counter()
     if groups == "largest":
         largest: dict[int, int] = {}  # object -> its largest detector group
@@ -469,12 +497,21 @@ def _cascade_measures(grouper, big, learn_scenes, tests, learned, params, keypoi
             if obj not in largest or len(grouper.group(gid)) > len(grouper.group(largest[obj])):
                 largest[obj] = gid
         big = {gid: obj for obj, gid in largest.items()}
-    cascades, report = _group_cascades(grouper, big, learn_scenes, params, progress,
-                                       workers=workers, scheduler=scheduler)
+    cascades, report, xmls = _group_cascades(grouper, big, learn_scenes, params, progress,
+                                             workers=workers, scheduler=scheduler)
     train_s = time.perf_counter() - t0
     gid_obj = {gid: big[gid] for gid in cascades}
-    per_k, ms = _cascade_detections(cascades, tests,
-                                    chroma={g: grouper.group(g).chroma for g in cascades})
+    chroma = {g: grouper.group(g).chroma for g in cascades}
+    colours = tuple(f"c{c}" for c in CASCADE_COLOUR_POINTS)
+    per_k, ms = _cascade_detections(cascades, tests, chroma=chroma,
+                                    variants=CASCADE_VARIANTS + colours)
+    for n in CASCADE_STAGE_POINTS:  # the same cascades cut to their first n stages
+        if all(v["stages"] <= n for v in report.values()):
+            continue
+        cut = {g: load_cascade(truncate_cascade(x, n)) for g, x in xmls.items()}
+        per_n, _ = _cascade_detections(cut, tests, chroma=chroma,
+                                       variants=("",) + colours)
+        per_k.update({(k, f"s{n}-{v}" if v else f"s{n}"): d for (k, v), d in per_n.items()})
     res: dict = {}
     for (k, variant), dets in per_k.items():
         r = _evaluate(None, gid_obj, tests, learned, detections=dets, times=ms)
@@ -1195,6 +1232,22 @@ def _markdown(r: dict, methods) -> str:
     return "\n".join(lines + _markdown_tail(r, methods, sim))
 
 
+def _variant_text(variant: str) -> str:
+    """How a row's cascade rule differs from the loop's (see :func:`_variant_rule`)."""
+    fixed = {
+        "no-filter": ", without the colour filter",
+        "by-neighbours": ", no colour filter, a shared place to the most windows",
+        "every-place": (f", the loop's rule: colour distance ≤ {CASCADE_COLOUR_MAX}; "
+                        "every cascade detection kept, also inside a keypoint "
+                        "detection of another group"),
+    }
+    if variant in fixed:
+        return fixed[variant]
+    stages = [p[1:] for p in variant.split("-") if p.startswith("s")]
+    cut = f", cut to the first {stages[0]} stages" if stages else ""
+    return f"{cut}, the loop's rule: colour distance ≤ {_variant_rule(variant)[1]}"
+
+
 def _cascade_rows(f: dict, o: dict) -> list[str]:
     if "cascades" not in f:
         return []
@@ -1202,14 +1255,7 @@ def _cascade_rows(f: dict, o: dict) -> list[str]:
     for name, fd in f["cascades"].items():
         od = o.get("cascades", {}).get(name, {})
         k, _, variant = name.split("cascade-", 1)[1].partition("-")
-        at = f"{k} neighbours" + {
-            "": f", the loop's rule: colour distance ≤ {CASCADE_COLOUR_MAX}",
-            "no-filter": ", without the colour filter",
-            "by-neighbours": ", no colour filter, a shared place to the most windows",
-            "every-place": (f", the loop's rule: colour distance ≤ {CASCADE_COLOUR_MAX}; "
-                            "every cascade detection kept, also inside a keypoint "
-                            "detection of another group"),
-        }[variant]
+        at = f"{k} neighbours" + _variant_text(variant)
         kp, _, inl = name.split("+")[0].partition("-i")
         kp = f"{kp} with >= {inl} inliers" if inl else kp
         what = (f"Viola–Jones cascade, {at}" if name.startswith("cascade")

@@ -26,6 +26,7 @@ from curiosa.detectors.cascade import (
     iou,
     object_window,
     train_cascade,
+    truncate_cascade,
     windows_scanned,
 )
 from curiosa.errors import ParameterError
@@ -280,6 +281,46 @@ def test_predict_matches_opencv_on_single_windows(trained):
         theirs.append(any(x == 0 and y == 0 for x, y, _, _ in np.asarray(r).reshape(-1, 4)))
     np.testing.assert_array_equal(ours, np.array(theirs))
     assert 0 < ours.sum() < len(ours)
+
+
+def test_a_truncated_cascade_accepts_what_passes_its_first_stages(trained, backgrounds):
+    """OpenCV running the first k stages of the XML accepts exactly the windows that
+    pass at least k stages, and the shorter cascade finds more."""
+    from curiosa.learning import load_cascade
+
+    xml = trained.to_xml_string()
+    n = len(trained.stages_)
+    rng = np.random.default_rng(7)
+    grey = [cv2.cvtColor(c, cv2.COLOR_RGB2GRAY) for c in backgrounds[1]]
+    wins = np.concatenate([trained.positives_[:100], rng.integers(0, 256, (100, 16, 16)),
+                           [g[y:y + 16, x:x + 16] for g in grey
+                            for y in range(0, g.shape[0] - 16, 12)
+                            for x in range(0, g.shape[1] - 16, 12)]])
+    wins = wins.astype(np.uint8)
+    passed = trained.stages_passed(wins)
+    accepted = {}
+    for k in (2, n // 2, n):
+        det = load_cascade(truncate_cascade(xml, k))
+        got = []
+        for w in wins:
+            pad = np.zeros((18, 18), np.uint8)
+            pad[:16, :16] = w
+            r = det.detectMultiScale(pad, 1.5, 0, minSize=(16, 16), maxSize=(16, 16))
+            got.append(any(x == 0 and y == 0 for x, y, _, _ in np.asarray(r).reshape(-1, 4)))
+        accepted[k] = np.array(got)
+        np.testing.assert_array_equal(accepted[k], passed >= k)
+    assert accepted[2].sum() > accepted[n].sum() > 0
+    for more in (n, n + 1):  # nothing to cut
+        assert truncate_cascade(xml, more).count("<_>") == xml.count("<_>")
+    # one <maxWeakCount> in the training parameters, one per stage kept
+    assert truncate_cascade(xml, 2).count("<maxWeakCount>") == 3
+    for bad in (0, -1, 2.5, True):
+        with pytest.raises(ParameterError, match="integer >= 1"):
+            truncate_cascade(xml, bad)
+    with pytest.raises(ParameterError, match="not a cascade XML"):
+        truncate_cascade("<opencv_storage><x/></opencv_storage>", 1)
+    with pytest.raises(ParameterError, match="not a cascade XML"):
+        truncate_cascade("<<<", 1)
 
 
 def test_detects_held_out_views_and_rarely_fires_on_backgrounds(trained, backgrounds):

@@ -16,6 +16,7 @@ from curiosa.learning import (
     ObjectLearner,
     best_cascade_windows,
     load_cascade,
+    raw_cascade_windows,
     write_gallery,
 )
 from curiosa.memory import Memory
@@ -137,6 +138,9 @@ def test_cli_errors(tmp_path):
     p = run("learn-objects", "--images", str(tmp_path), "--memory", str(tmp_path / "c.mem"),
             "--cascade", "--cascade-max-colour", "1.5")
     assert p.returncode == 2 and "--cascade-max-colour" in p.stderr
+    p = run("learn-objects", "--images", str(tmp_path), "--memory", str(tmp_path / "c.mem"),
+            "--cascade", "--cascade-stages", "-1")
+    assert p.returncode == 2 and "--cascade-stages must be >= 0" in p.stderr
     assert not (tmp_path / "c.mem").exists()  # refused before anything is written
     assert "objects" in run("bench", "--help").stdout
 
@@ -186,6 +190,20 @@ def test_cascades_learned_in_the_loop_find_a_held_out_view(tmp_path, frames):
                    if o["image_id"] == f"held_out{obj}" and o["data"]["detector"] == "cascade"]
             assert any(o["group_id"] == gid for o in obs)
             assert all(o["neighbours"] > learner.cascade_neighbours for o in obs)
+        full = raw_cascade_windows(learner.cascades, _plain_view(1, 60, seed=4).image)
+    # reopened with the cascades cut to their first stage: they accept every window the
+    # whole cascades accept, and more; the memory still holds every stage
+    with Memory(path) as mem:
+        cut = ObjectLearner(mem, min_members=3, cascade=True, cascade_stages=1)
+        first = raw_cascade_windows(cut.cascades, _plain_view(1, 60, seed=4).image)
+        assert set(first) == set(full)
+        for gid in full:
+            assert {tuple(b) for b in full[gid]} <= {tuple(b) for b in first[gid]}
+        assert sum(len(v) for v in first.values()) > sum(len(v) for v in full.values())
+        assert all(d["meta"]["stages"] > 1 for d in mem.detectors("cascade-opencv-xml"))
+        for bad in (0, 1.5, True):
+            with pytest.raises(ParameterError, match="cascade_stages"):
+                ObjectLearner(mem, cascade=True, cascade_stages=bad)
 
 
 def _windows(x: int, y: int, side: int, n: int, seed: int) -> np.ndarray:

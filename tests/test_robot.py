@@ -173,10 +173,13 @@ def test_one_behaviour_drives_the_simulator_and_a_camera(tmp_path):
         assert len(frames) == 3 and frames[0].shape == (240, 320, 3)
 
 
-def test_sim_bench_end_to_end(tmp_path):
+def test_sim_bench_end_to_end(tmp_path, monkeypatch):
     """`bench objects --world sim` on a tiny setting: frames rendered, then the whole
     pipeline (extraction, grouping, SIFT detectors) and its report."""
+    from curiosa import objects_bench
     from curiosa.objects_bench import run_objects_bench
+
+    monkeypatch.setattr(objects_bench, "CASCADE_STAGE_POINTS", (2,))  # cascades of 3 here
 
     r = run_objects_bench(coil=None, backgrounds=[FIXTURES / "saliency_mini"], n_objects=2,
                           seed=0, out=tmp_path, n_negatives=4, methods=("sift",),
@@ -196,6 +199,12 @@ def test_sim_bench_end_to_end(tmp_path):
     cas = full["cascades"]
     assert {"cascade-3", "cascade-12", "sift+cascade-3", "cascade-3-no-filter",
             "cascade-3-by-neighbours"} <= set(cas)
+    # the same cascades at stricter colour thresholds and cut to their first 2 stages
+    assert {"cascade-3-c0.3", "cascade-12-c0.4", "cascade-3-s2", "cascade-24-s2-c0.3",
+            "sift+cascade-3-s2-c0.4"} <= set(cas)
+    md = (tmp_path / "objects-sim.md").read_text()
+    assert "Viola–Jones cascade, 3 neighbours, cut to the first 2 stages, the loop's rule: " \
+           "colour distance ≤ 0.3" in md
     trained = cas["cascade-3"]["training"]
     assert trained and all(1 <= t["stages"] <= 3 for t in trained.values())
     n_hits = lambda d: sum(int(v.split("/")[0]) for v in d["per_object_hits"].values())  # noqa: E731

@@ -95,6 +95,10 @@ def learn_objects_command(
         help="--cascade: drop a window whose colours are farther than this from its "
         "object's (chromaticity histogram distance, 0-1; 1 keeps every window, as the "
         "thesis does).")] = 0.6,
+    cascade_stages: Annotated[int, typer.Option(
+        help="--cascade: run each cascade cut to its first this many stages (the memory "
+        "keeps them all; 0: every stage trained). Fewer stages find more of the object "
+        "and more clutter, which the colour filter then drops.")] = 0,
     perception_side: Annotated[int, typer.Option(
         help="Extract and group on the frame shrunk to this long side (the thesis's "
         "320x240); the detectors learn from and search the full frame. 0: everything at "
@@ -134,6 +138,8 @@ def learn_objects_command(
     if not 0.0 < cascade_max_colour <= 1.0:
         raise ParameterError(
             f"--cascade-max-colour must be in (0, 1], got {cascade_max_colour}")
+    if cascade_stages < 0:
+        raise ParameterError(f"--cascade-stages must be >= 0, got {cascade_stages}")
     mem = Memory(memory)  # first: a foreign or damaged file is refused before any work
     try:
         if config is None:
@@ -141,7 +147,7 @@ def learn_objects_command(
         _learn(mem, memory, images, video, camera, out, min_members, method, p, config,
                every, max_frames, budget_ms, quiet, cascade, (sim, sim_photos, seed, frame),
                cascade_neighbours=cascade_neighbours, cascade_max_colour=cascade_max_colour,
-               perception_side=perception_side or None)
+               cascade_stages=cascade_stages or None, perception_side=perception_side or None)
     finally:
         mem.close()
 
@@ -171,7 +177,7 @@ def _frames_from_sim(n: int, photos: Path, seed: int, every: int,
 def _learn(mem, memory, images, video, camera, out, min_members, method, p, config, every,
            max_frames, budget_ms, quiet, cascade, sim=(None, None, 0, (320, 240)),
            cascade_neighbours: int = 3, cascade_max_colour: float = 0.6,
-           perception_side: int | None = 320) -> None:
+           cascade_stages: int | None = None, perception_side: int | None = 320) -> None:
     import cv2
     from tqdm import tqdm
 
@@ -208,6 +214,7 @@ def _learn(mem, memory, images, video, camera, out, min_members, method, p, conf
                             config=config, budget_ms=budget_ms, cascade=cascade,
                             cascade_neighbours=cascade_neighbours,
                             cascade_max_colour=cascade_max_colour,
+                            cascade_stages=cascade_stages,
                             perception_side=perception_side)
     done = skipped = n_det = 0
     bar = tqdm(total=total, desc="learning", unit="frame", disable=quiet)

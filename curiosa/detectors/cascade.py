@@ -54,6 +54,7 @@ __all__ = [
     "object_window",
     "run_cascade_benchmark",
     "train_cascade",
+    "truncate_cascade",
 ]
 
 integral_image = _haar.integral_image
@@ -930,6 +931,41 @@ class CascadeTrainer:
             "stop_reason": self.stop_reason_,
             "stages_report": self.report_,
         }
+
+
+def truncate_cascade(xml: str | bytes, n_stages: int) -> str:
+    """The cascade of OpenCV XML ``xml`` (``opencv_traincascade``'s format, as
+    :meth:`CascadeTrainer.to_xml_string` writes it) cut to its first ``n_stages`` stages
+    (unchanged when it has no more).
+
+    A cascade's stages are trained in turn, each on what the earlier ones let through, so
+    its first ``n_stages`` are exactly the cascade that training would have stopped with
+    there: fewer stages find more of the object and more of everything else. One training
+    thus gives every operating point down the cascade.
+
+    Raises
+    ------
+    ParameterError
+        When ``xml`` is not a stage-based cascade, or ``n_stages`` is below 1.
+    """
+    import xml.etree.ElementTree as ET
+
+    text = xml.decode("utf-8", "replace") if isinstance(xml, bytes) else str(xml)
+    try:
+        root = ET.fromstring(text)
+    except ET.ParseError as exc:
+        raise ParameterError(f"not a cascade XML: {exc}") from None
+    casc = root.find("cascade")
+    stages = None if casc is None else casc.find("stages")
+    count = None if casc is None else casc.find("stageNum")
+    if stages is None or count is None:
+        raise ParameterError("not a cascade XML: no <cascade> with <stageNum> and <stages>")
+    if isinstance(n_stages, bool) or not isinstance(n_stages, int | np.integer) or n_stages < 1:
+        raise ParameterError(f"n_stages must be an integer >= 1, got {n_stages!r}")
+    for st in list(stages)[int(n_stages):]:
+        stages.remove(st)
+    count.text = str(int(n_stages))
+    return '<?xml version="1.0"?>\n' + ET.tostring(root, encoding="unicode") + "\n"
 
 
 def boost_stumps(
