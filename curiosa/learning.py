@@ -405,7 +405,10 @@ class ObjectLearner:
         (:func:`curiosa.detectors.cascade.truncate_cascade`); the memory keeps every stage
         trained, so this can change when the memory is reopened. Fewer stages find more
         held-out views of the object and more clutter, which the colour filter
-        (``cascade_max_colour``) then rejects. None: every stage trained.
+        (``cascade_max_colour``) then rejects. None: every stage trained. On the
+        simulator, 12 of 20 stages with ``cascade_max_colour=0.3`` gave SIFT or cascade
+        82.2 % at 0.46 % false positives (seed 0; every stage at 0.6: 80.0 % at 0.46 %,
+        docs/objects.md).
     keypoints_first : bool, default True
         Drop a cascade's window centred inside the outline of another group's keypoint
         detection in the same frame (:func:`keypoints_hold_places`).
