@@ -67,6 +67,17 @@ def check_p(p: float) -> float:
     return pf
 
 
+def check_int(value: object, name: str, minimum: int, optional: bool = False) -> int | None:
+    """``value`` as an int of at least ``minimum`` (None allowed when ``optional``);
+    a bool, a float or a smaller number is a :class:`ParameterError` naming ``name``."""
+    if optional and value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < minimum:
+        raise ParameterError(f"{name} must be an integer >= {minimum}"
+                             f"{' or None' if optional else ''}, got {value!r}")
+    return int(value)
+
+
 def parse_size(text: str, what: str = "size") -> tuple[int, int]:
     """``"640x480"`` as ``(640, 480)``, or a ParameterError naming ``what``."""
     try:

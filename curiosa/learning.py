@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
+from ._validate import check_int
 from .detectors.keypoints import Detection, KeypointDetector, ObjectModel, train_object
 from .errors import ParameterError
 from .extraction import PERCEPTION_SIDE
@@ -445,12 +446,7 @@ class ObjectLearner:
             raise ParameterError(f"min_members must be >= 1, got {min_members!r}")
         if retrain_growth <= 1.0:
             raise ParameterError(f"retrain_growth must be > 1, got {retrain_growth!r}")
-        if perception_side is not None and (
-                isinstance(perception_side, bool)
-                or not isinstance(perception_side, int | np.integer) or perception_side < 16):
-            raise ParameterError(
-                f"perception_side must be an integer >= 16 or None, got {perception_side!r}")
-        self.perception_side = None if perception_side is None else int(perception_side)
+        self.perception_side = check_int(perception_side, "perception_side", 16, optional=True)
         self.memory = memory
         self.min_members = int(min_members)
         self.method = method
@@ -460,12 +456,7 @@ class ObjectLearner:
         self.p = p
         self.config = config
         self.cascade = bool(cascade)
-        if (isinstance(cascade_neighbours, bool)
-                or not isinstance(cascade_neighbours, int | np.integer)
-                or cascade_neighbours < 0):
-            raise ParameterError(
-                f"cascade_neighbours must be an integer >= 0, got {cascade_neighbours!r}")
-        self.cascade_neighbours = int(cascade_neighbours)
+        self.cascade_neighbours = check_int(cascade_neighbours, "cascade_neighbours", 0)
         if cascade_max_colour is not None and (
                 isinstance(cascade_max_colour, bool)
                 or not isinstance(cascade_max_colour, int | float | np.floating)
@@ -473,12 +464,7 @@ class ObjectLearner:
             raise ParameterError(
                 f"cascade_max_colour must be in (0, 1] or None, got {cascade_max_colour!r}")
         self.cascade_max_colour = cascade_max_colour
-        if cascade_stages is not None and (
-                isinstance(cascade_stages, bool)
-                or not isinstance(cascade_stages, int | np.integer) or cascade_stages < 1):
-            raise ParameterError(
-                f"cascade_stages must be an integer >= 1 or None, got {cascade_stages!r}")
-        self.cascade_stages = None if cascade_stages is None else int(cascade_stages)
+        self.cascade_stages = check_int(cascade_stages, "cascade_stages", 1, optional=True)
         self.keypoints_first = bool(keypoints_first)
         self.cascade_params = (check_cascade_params(cascade_params) if self.cascade
                                else {**LOOP_CASCADE_PARAMS, **(cascade_params or {})})

@@ -41,6 +41,7 @@ from xml.sax.saxutils import escape
 import cv2
 import numpy as np
 
+from .._validate import check_int
 from ..errors import ParameterError
 from ..paths import shared_data
 from . import _haar
@@ -960,11 +961,10 @@ def truncate_cascade(xml: str | bytes, n_stages: int) -> str:
     count = None if casc is None else casc.find("stageNum")
     if stages is None or count is None:
         raise ParameterError("not a cascade XML: no <cascade> with <stageNum> and <stages>")
-    if isinstance(n_stages, bool) or not isinstance(n_stages, int | np.integer) or n_stages < 1:
-        raise ParameterError(f"n_stages must be an integer >= 1, got {n_stages!r}")
-    for st in list(stages)[int(n_stages):]:
+    n_stages = check_int(n_stages, "n_stages", 1)
+    for st in list(stages)[n_stages:]:
         stages.remove(st)
-    count.text = str(int(n_stages))
+    count.text = str(n_stages)
     return '<?xml version="1.0"?>\n' + ET.tostring(root, encoding="unicode") + "\n"
 
 
