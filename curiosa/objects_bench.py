@@ -505,16 +505,19 @@ def _cascade_measures(grouper, big, learn_scenes, tests, learned, params, keypoi
     colours = tuple(f"c{c}" for c in CASCADE_COLOUR_POINTS)
     per_k, ms = _cascade_detections(cascades, tests, chroma=chroma,
                                     variants=CASCADE_VARIANTS + colours)
+    ms_of = dict.fromkeys(per_k, ms)  # each row's ms per frame: its own cascades'
     for n in CASCADE_STAGE_POINTS:  # the same cascades cut to their first n stages
         if all(v["stages"] <= n for v in report.values()):
             continue
         cut = {g: load_cascade(truncate_cascade(x, n)) for g, x in xmls.items()}
-        per_n, _ = _cascade_detections(cut, tests, chroma=chroma,
-                                       variants=("",) + colours)
-        per_k.update({(k, f"s{n}-{v}" if v else f"s{n}"): d for (k, v), d in per_n.items()})
+        per_n, ms_n = _cascade_detections(cut, tests, chroma=chroma,
+                                          variants=("",) + colours)
+        for (k, v), d in per_n.items():
+            key = (k, f"s{n}-{v}" if v else f"s{n}")
+            per_k[key], ms_of[key] = d, ms_n
     res: dict = {}
     for (k, variant), dets in per_k.items():
-        r = _evaluate(None, gid_obj, tests, learned, detections=dets, times=ms)
+        r = _evaluate(None, gid_obj, tests, learned, detections=dets, times=ms_of[(k, variant)])
         r["training_s_total"] = round(train_s, 1)  # wall clock, all workers
         r["training_s_sum"] = round(sum(v["training_s"] for v in report.values()), 1)
         r["cascade_groups"] = groups
