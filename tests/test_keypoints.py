@@ -924,3 +924,23 @@ def test_a_keypoint_detection_holds_its_place_against_the_cascades(sift):
     assert kept == [same, elsewhere]
     assert keypoints_hold_places([on_mug], []) == [on_mug]
     assert keypoints_hold_places([elsewhere], [mug, other]) == []
+
+
+@pytest.mark.parametrize("strategy", ["index", "templates"])
+def test_exclude_searches_as_if_an_object_had_never_been_learned(strategy):
+    # one object's views in two models: in the index a learned view is claimed by its own
+    # model (its exact descriptors win every nearest-neighbour and ratio test); excluding
+    # that model shows which other model the view looks like: the same object's others
+    det = KeypointDetector("sift", budget_ms=None, exclusive=None, strategy=strategy)
+    for label, angles in ((0, (0, 10, 20)), (1, (30, 40)), (2, ())):
+        pairs = [view(16, a) for a in angles] or [view(19, a) for a in LEARN]
+        det.fit_object(label, [c for c, _ in pairs], [m for _, m in pairs])
+    crop = view(16, 20)[0]
+    if strategy == "index":
+        assert [d.label for d in det.detect(crop)] == [0]
+        assert [d.label for d in det.detect(crop, labels=[1, 2])] == []  # 0 competes
+    else:  # each template is matched on its own: nothing competes
+        assert sorted(d.label for d in det.detect(crop)) == [0, 1]
+    assert [d.label for d in det.detect(crop, exclude=[0])] == [1]
+    assert det.detect(crop, exclude=[0, 1]) == []  # the truck is not the mug
+    det.close()

@@ -2036,9 +2036,12 @@ class KeypointDetector:
         self._idx_pts = np.concatenate(pts).astype(np.float32)
         self._idx_known = np.isfinite(self._idx_pts[:, 2:]).all(axis=1)
 
-    def _index_candidates(self, fpts, fdesc, labels, deadline=None, stats=None):
+    def _index_candidates(self, fpts, fdesc, labels, deadline=None, stats=None,
+                          exclude=None):
         """Ratio-test matches grouped by template: list of (n, label, rank, src, dst, votes)
-        (``votes`` counts the template's matches before pose clustering).
+        (``votes`` counts the template's matches before pose clustering). The templates of
+        the objects in ``exclude`` are taken out of the neighbours (the search looks that
+        many neighbours further) as if they had never been learned.
 
         Frame descriptors (strongest keypoints first) are looked up in chunks of
         ``QUERY_CHUNK``; past ``deadline`` the remaining ones are left out, so that the
@@ -2050,7 +2053,12 @@ class KeypointDetector:
             self._build_index()
         if self._index is False:
             return []
-        k = int(min(self.k, len(self._idx_obj)))
+        k = self.k
+        if exclude is not None:
+            exclude = np.fromiter(exclude, np.int64)
+            k += sum(len(self.models[int(e)].templates) for e in exclude
+                     if int(e) in self.models)
+        k = int(min(k, len(self._idx_obj)))
         if k < 2:
             return []
         q = np.ascontiguousarray(fdesc)
@@ -2073,6 +2081,9 @@ class KeypointDetector:
             return []
         idx = np.vstack([p[0] for p in parts])
         dist = np.vstack([p[1] for p in parts])
+        if exclude is not None and len(exclude):
+            gone = (idx >= 0) & np.isin(self._idx_obj[np.where(idx >= 0, idx, 0)], exclude)
+            idx = np.where(gone, -1, idx)
         fpts = fpts[: len(idx)]
         # Lowe (2004): compare with the nearest neighbour from a *different object*, since
         # neighbouring views of the same object hold the same physical point. When all k
@@ -2123,6 +2134,7 @@ class KeypointDetector:
         image: np.ndarray,
         budget_ms: float | None | str = "default",
         labels: Sequence[int] | None = None,
+        exclude: Sequence[int] | None = None,
     ) -> list[Detection]:
         """Find the learned objects in one frame.
 
@@ -2134,6 +2146,11 @@ class KeypointDetector:
             None tries every candidate template.
         labels : sequence of int, optional
             Look only for these objects.
+        exclude : sequence of int, optional
+            Search as if these objects had never been learned: their templates neither
+            match nor compete in the ratio test (``labels`` only stops them being
+            reported). For a learned fragment, which its own object's templates would
+            otherwise claim: which *other* object does it look like?
 
         Returns
         -------
@@ -2154,7 +2171,8 @@ class KeypointDetector:
         fpts = np.hstack([fpts, fattr])  # x, y, angle, size: what verification needs
         if fdesc is not None and len(fpts) >= self.min_matches and self.models:
             if self.strategy == "index":
-                cands = self._index_candidates(fpts, fdesc, labels, deadline, stats)
+                cands = self._index_candidates(fpts, fdesc, labels, deadline, stats,
+                                               exclude)
                 jobs = [
                     (self._verify, (lab, r, s, d, shape, v), lab) for _, lab, r, s, d, v in cands
                 ]
@@ -2163,6 +2181,9 @@ class KeypointDetector:
                 if labels is not None:
                     keep = {int(v) for v in labels}
                     order = [o for o in order if o[0] in keep]
+                if exclude is not None:
+                    gone = {int(v) for v in exclude}
+                    order = [o for o in order if o[0] not in gone]
                 jobs = [
                     (self._match_template, (lab, r, fpts, fdesc, shape), lab) for lab, r in order
                 ]
