@@ -38,12 +38,17 @@ Decisions where the thesis is silent (all documented here, all configurable):
   Groups founded by an image cannot take other fragments of that image.
 * Algorithm 1's "select the most populated group" is :meth:`FragmentGrouper.largest`; the
   learning loop trains a detector for every group reaching ``min_members``.
+* **Linking groups** (:func:`link_groups`, not in the thesis): the four classifiers split
+  one object's views into several groups (6.9 per object on the simulator bench). A
+  group's keypoint detector that fires on another group's fragments links the two when
+  their colours are close as well; the linked groups, merged (:func:`merge_groups`),
+  train one cascade per object rather than one per view.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -59,7 +64,9 @@ __all__ = [
     "chroma_distance",
     "describe",
     "describe_crop",
+    "link_groups",
     "measures",
+    "merge_groups",
 ]
 
 _MEASURES = ("area", "aspect", "chromaticity", "uniformity")
@@ -539,3 +546,93 @@ class FragmentGrouper:
     def __repr__(self) -> str:
         p = ", ".join(f"{k}={v!r}" for k, v in self.get_params().items())
         return f"FragmentGrouper({p}) with {len(self.groups_)} group(s)"
+
+
+#: Largest chromaticity distance at which a keypoint link joins two groups
+#: (:func:`link_groups`). Keypoint cross-detections alone chain different objects
+#: together (simulator bench, 20 objects: 56 right links and 7 wrong); with the colours
+#: this close as well, one component in two seeds held two objects.
+LINK_MAX_CHROMA = 0.2
+#: Fragments per group :func:`link_groups` looks at (evenly spaced over the members).
+LINK_FRAGMENTS = 15
+
+
+def link_groups(
+    groups: Sequence[Group],
+    detect: Callable[[np.ndarray, int], Iterable[int]],
+    max_chroma: float = LINK_MAX_CHROMA,
+    per_group: int = LINK_FRAGMENTS,
+) -> list[list[int]]:
+    """Join the groups that show one object, without labels.
+
+    Group ``A`` links to group ``B`` when ``B``'s detector fires on one of ``A``'s
+    fragments, searched as if ``A`` had never been learned, and the two groups'
+    chromaticity histograms are closer than ``max_chroma``; linked groups are joined
+    transitively.
+
+    Parameters
+    ----------
+    groups : sequence of Group
+        Groups with their members' crops (those without crops are never looked at but
+        can still be linked to).
+    detect : callable
+        ``detect(crop, group_id)`` -> the ids of the groups whose detectors fire on the
+        RGB uint8 crop, a fragment of group ``group_id``, searching as if that group had
+        never been learned (its own detector would claim the fragment): e.g. the labels
+        of :meth:`curiosa.detectors.KeypointDetector.detect` with
+        ``exclude=[group_id]``. Ids of groups not in ``groups`` are ignored.
+    max_chroma : float in (0, 1], default LINK_MAX_CHROMA
+    per_group : int >= 1, default LINK_FRAGMENTS
+        Fragments looked at per group, evenly spaced over its members.
+
+    Returns
+    -------
+    list of list of int
+        Every group id exactly once, in components of linked groups; the components with
+        the most fragments first, the ids within one largest group first.
+    """
+    if not 0.0 < max_chroma <= 1.0:
+        raise ParameterError(f"max_chroma must be in (0, 1], got {max_chroma!r}")
+    if isinstance(per_group, bool) or not isinstance(per_group, int) or per_group < 1:
+        raise ParameterError(f"per_group must be an integer >= 1, got {per_group!r}")
+    by_id = {g.id: g for g in groups}
+    parent = {gid: gid for gid in by_id}
+
+    def root(x: int) -> int:
+        while parent[x] != x:
+            parent[x] = parent[parent[x]]
+            x = parent[x]
+        return x
+
+    for g in groups:
+        crops = [m.crop for m in g.members if m.crop is not None]
+        if not crops:
+            continue
+        pick = np.unique(np.linspace(0, len(crops) - 1, min(per_group, len(crops))).astype(int))
+        fired = {int(b) for i in pick for b in detect(crops[i], g.id)} - {g.id}
+        for b in sorted(fired & by_id.keys()):
+            if root(b) != root(g.id) and chroma_distance(g.chroma, by_id[b].chroma)[0] < max_chroma:
+                parent[root(b)] = root(g.id)
+    comps: dict[int, list[int]] = {}
+    for gid in by_id:
+        comps.setdefault(root(gid), []).append(gid)
+    out = [sorted(c, key=lambda i: (-len(by_id[i]), i)) for c in comps.values()]
+    return sorted(out, key=lambda c: (-sum(len(by_id[i]) for i in c), c[0]))
+
+
+def merge_groups(groups: Sequence[Group], group_id: int | None = None) -> Group:
+    """One group holding the members of ``groups`` (e.g. a component of
+    :func:`link_groups`), with its summary over all of them.
+
+    ``group_id`` defaults to the id of the largest of ``groups``. The groups themselves
+    are left as they are.
+    """
+    if not groups:
+        raise ParameterError("merge_groups needs at least one group")
+    if group_id is None:
+        group_id = max(groups, key=len).id
+    out = Group(id=group_id)
+    for g in groups:
+        for m in g.members:
+            out.add(m)
+    return out

@@ -41,10 +41,13 @@ Measures
   a detector misses all its views) and, in brackets, over those with a detector.
 * **Cascade detection** (thesis 81.3 %, ``cascades=True``, full pipeline only): a
   Viola–Jones cascade for every detector group, as the learning loop trains them
-  (``cascade_groups="all"``), or for each learned object's largest group (``"largest"``)
-  (positives: the group's fragments; negatives: their source frames with the fragment
-  painted black, other learning frames with everything cut from them painted black, and
-  fragments of the groups of other colours). Per test frame the learning loop's rule
+  (``cascade_groups="all"``), for each learned object's largest group (``"largest"``),
+  or for each learned object's largest set of linked groups (``"linked"``: groups whose
+  SIFT detectors fire on each other's fragments and whose colours are close,
+  :func:`curiosa.grouping.link_groups`, merged into one) (positives: the group's
+  fragments; negatives: their source frames with the fragment painted black, other
+  learning frames with everything cut from them painted black, and fragments of the
+  groups of other colours). Per test frame the learning loop's rule
   (:func:`curiosa.learning.best_cascade_windows`): each cascade reports its best window
   (most neighbours) unless its colours are farther than ``CASCADE_COLOUR_MAX`` from its
   group's, and one place shows one object (of two windows, one centred in the other, the
@@ -97,7 +100,7 @@ from .detectors.keypoints import (
 )
 from .errors import DatasetError, ParameterError
 from .extraction import PERCEPTION_SIDE, Fragment, extract_objects_scaled
-from .grouping import FragmentGrouper
+from .grouping import FragmentGrouper, Group, link_groups, merge_groups
 from .learning import (
     CASCADE_GROUP_FRAGMENTS,
     CASCADE_MAX_COLOUR,
@@ -445,9 +448,73 @@ def _variant_rule(variant: str) -> tuple[bool, float | None]:
     return True, colours[0] if colours else CASCADE_COLOUR_MAX
 
 
-#: Which detector groups get a cascade: every one, as in the learning loop, or each
-#: learned object's largest (the bench's choice until session 9; it needs the labels).
-CASCADE_GROUPS = ("all", "largest")
+#: Which detector groups get a cascade: every one, as in the learning loop; each
+#: learned object's largest (the bench's choice until session 9; it needs the labels); or
+#: each learned object's largest set of linked groups (:func:`_linked_groups`; the choice
+#: of one set per object needs the labels, the linking does not).
+CASCADE_GROUPS = ("all", "largest", "linked")
+
+
+class _MergedGroups:
+    """A grouper's groups with some merged (what :func:`_group_cascades` reads: ``groups_``,
+    ``group(gid)`` and ``t_chroma``): the merged groups' parts are gone, so that none of
+    them is taken for another object's."""
+
+    def __init__(self, grouper, merged: list[Group], parts: list[list[int]]):
+        gone = {g for p in parts for g in p}
+        self.groups_ = [g for g in grouper.groups_ if g.id not in gone] + list(merged)
+        self._by_id = {g.id: g for g in self.groups_}
+        self.t_chroma = grouper.t_chroma
+
+    def group(self, gid: int) -> Group:
+        return self._by_id[gid]
+
+
+def _linked_groups(grouper, big: dict[int, int], detector: KeypointDetector
+                   ) -> tuple[_MergedGroups, dict[int, int], dict]:
+    """Each learned object's largest set of linked detector groups, merged into one group
+    (:func:`curiosa.grouping.link_groups` over the detector groups, ``detector`` holding
+    their keypoint models). A set's object is the one most of its fragments show (by the
+    groups' majority labels); each object gets the set with the most of its fragments,
+    which takes the id of that object's largest group in it (so the cascade's label
+    names the object, as the keypoint detections' labels do).
+    Returns the groups with the chosen sets merged, ``{merged id: object}`` and a report
+    (fragments per object in its largest group and in its set; sets holding groups of
+    several objects)."""
+    exclusive, detector.exclusive = detector.exclusive, None  # every group at one place
+    try:
+        comps = link_groups([grouper.group(g) for g in sorted(big)],
+                            lambda crop, gid: [d.label for d in detector.detect(
+                                crop, budget_ms=None, exclude=[gid])])
+    finally:
+        detector.exclusive = exclusive
+    size = {g: len(grouper.group(g)) for g in big}
+    best: dict[int, tuple[int, list[int]]] = {}  # object -> (its fragments, set)
+    for c in comps:
+        per_obj = Counter()
+        for g in c:
+            per_obj[big[g]] += size[g]
+        obj, n = per_obj.most_common(1)[0]
+        if n > best.get(obj, (0, []))[0]:
+            best[obj] = (n, c)
+    merged, parts, chosen = [], [], {}
+    for obj, (_n, c) in sorted(best.items()):
+        rep = max((g for g in c if big[g] == obj), key=lambda g: (size[g], -g))
+        merged.append(merge_groups([grouper.group(g) for g in c], rep))
+        parts.append(c)
+        chosen[rep] = obj
+    largest = Counter()
+    for g, obj in big.items():
+        largest[obj] = max(largest[obj], size[g])
+    report = {
+        "linked_sets": len(comps),
+        "sets_of_several_objects": sum(len({big[g] for g in c}) > 1 for c in comps),
+        "fragments_per_object": {str(obj): {"largest_group": largest[obj],
+                                            "linked_set": best[obj][0],
+                                            "groups": len(best[obj][1])}
+                                 for obj in sorted(best)},
+    }
+    return _MergedGroups(grouper, merged, parts), chosen, report
 
 
 def _cascade_detections(cascades: dict, tests, chroma: dict, neighbours=CASCADE_NEIGHBOURS,
@@ -477,14 +544,17 @@ def _cascade_detections(cascades: dict, tests, chroma: dict, neighbours=CASCADE_
 
 def _cascade_measures(grouper, big, learn_scenes, tests, learned, params, keypoint_runs,
                       progress, groups: str = "all", workers: int | None = 0,
-                      scheduler: str | None = None) -> tuple[dict, list]:
+                      scheduler: str | None = None,
+                      detector: KeypointDetector | None = None) -> tuple[dict, list]:
     """The cascades' detection measures (``cascade-<k>[-<variant>]`` for each neighbour
     threshold and rule variant) and those of keypoints or cascade together
     (``<method>+cascade-<k>...``), and the detections per test of the loop's rule at the
     first (loosest) threshold, for the gallery. A cascade for every detector group, as
     the learning loop trains them (``groups="all"``), or only for each learned object's
     largest group (``"largest"``; training is slow: about 1.5 minutes per cascade on one
-    core of this machine). Variants (:data:`CASCADE_VARIANTS`, the stricter colours of
+    core of this machine), or for each learned object's largest set of linked groups
+    (``"linked"``, :func:`_linked_groups`; ``detector``: the keypoint detector of the
+    detector groups). Variants (:data:`CASCADE_VARIANTS`, the stricter colours of
     :data:`CASCADE_COLOUR_POINTS` and the stage counts of :data:`CASCADE_STAGE_POINTS`)
     come from the same trained cascades."""
     from .detectors.cascade import truncate_cascade
@@ -497,6 +567,11 @@ def _cascade_measures(grouper, big, learn_scenes, tests, learned, params, keypoi
             if obj not in largest or len(grouper.group(gid)) > len(grouper.group(largest[obj])):
                 largest[obj] = gid
         big = {gid: obj for obj, gid in largest.items()}
+    links = None
+    if groups == "linked":
+        if detector is None:
+            raise ParameterError("cascade_groups='linked' needs the keypoint detector")
+        grouper, big, links = _linked_groups(grouper, big, detector)
     cascades, report, xmls = _group_cascades(grouper, big, learn_scenes, params, progress,
                                              workers=workers, scheduler=scheduler)
     train_s = time.perf_counter() - t0
@@ -521,6 +596,8 @@ def _cascade_measures(grouper, big, learn_scenes, tests, learned, params, keypoi
         r["training_s_total"] = round(train_s, 1)  # wall clock, all workers
         r["training_s_sum"] = round(sum(v["training_s"] for v in report.values()), 1)
         r["cascade_groups"] = groups
+        if links is not None:
+            r["links"] = links
         r["training"] = {str(g): v for g, v in report.items()}
         k = f"{k}-{variant}" if variant else k
         res[f"cascade-{k}"] = r
@@ -598,7 +675,8 @@ def _run_pipeline(kind, learn_scenes, tests, learned, views, config, p, min_memb
     if cascade_params is not None:
         res["cascades"], shown = _cascade_measures(
             grouper, big, learn_scenes, tests, learned, cascade_params,
-            {methods[0]: kp_runs[methods[0]]}, progress, **(cascade_kw or {}))
+            {methods[0]: kp_runs[methods[0]]}, progress, **(cascade_kw or {}),
+            detector=dets[methods[0]][0])
     return res, grouper, labels, dets, shown
 
 
@@ -1276,6 +1354,15 @@ def _cascade_rows(f: dict, o: dict) -> list[str]:
                         f"frame (all cascades) | – | {fd.get('training_s_sum', '–')} / "
                         f"{fd['ms_per_frame_mean']} | "
                         f"{od.get('training_s_sum', '–')} / {od.get('ms_per_frame_mean', '–')} |")
+            if "links" in fd:
+                lk = fd["links"]
+                per = lk["fragments_per_object"].values()
+                rows.append(f"| linked sets of detector groups (sets holding groups of several "
+                            f"objects) / fragments in the objects' sets, against their largest "
+                            f"groups | – | {lk['linked_sets']} "
+                            f"({lk['sets_of_several_objects']}) / "
+                            f"{sum(v['linked_set'] for v in per)} against "
+                            f"{sum(v['largest_group'] for v in per)} | – |")
     return rows
 
 

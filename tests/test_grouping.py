@@ -7,7 +7,15 @@ import pytest
 from objects_support import OBJ_IDS, STREAM, fragment, view
 
 from curiosa.errors import ParameterError
-from curiosa.grouping import FragmentGrouper, describe_crop, measures
+from curiosa.grouping import (
+    FragmentGrouper,
+    Group,
+    Member,
+    describe_crop,
+    link_groups,
+    measures,
+    merge_groups,
+)
 
 
 def test_descriptor_histograms_are_normalised_and_masked():
@@ -107,3 +115,106 @@ def test_thresholds_are_configurable_and_checked():
         FragmentGrouper(t_chroma=0.0)
     with pytest.raises(ParameterError):
         describe_crop(np.zeros((4, 4, 3), np.uint8), np.zeros((4, 4), bool))
+
+
+def _view_group(gid: int, obj: int, angles) -> Group:
+    g = Group(gid)
+    for a in angles:
+        crop, mask = view(obj, a)
+        g.add(Member(describe_crop(crop, mask), f"obj{obj}-{a}", crop, mask))
+    return g
+
+
+def _split_views() -> list[Group]:
+    """Each of the three objects' views split into two groups (as the four classifiers
+    split an object's views): ids 2k and 2k + 1 for OBJ_IDS[k]."""
+    return [_view_group(2 * k + half, o, angles) for k, o in enumerate(OBJ_IDS)
+            for half, angles in enumerate(((0, 10, 20), (30, 40)))]
+
+
+def test_link_groups_joins_the_groups_of_one_object_by_their_keypoint_detectors():
+    from curiosa.detectors.keypoints import KeypointDetector
+
+    groups = _split_views()
+    det = KeypointDetector("sift", budget_ms=None, exclusive=None)
+    for g in groups:
+        det.fit_object(g.id, [m.crop for m in g.members], [m.mask for m in g.members])
+    fired = []
+
+    def detect(crop, gid):
+        labels = [d.label for d in det.detect(crop, exclude=[gid])]
+        fired.append(labels)
+        return labels
+
+    comps = link_groups(groups, detect)
+    det.close()
+    assert sorted(map(sorted, comps)) == [[0, 1], [2, 3], [4, 5]]
+    assert len(fired) == 3 * 3 + 3 * 2  # every fragment of these small groups
+    # the components with the most fragments first, and in each the largest group first
+    assert [len(c) for c in comps] == [2, 2, 2] and all(c[0] % 2 == 0 for c in comps)
+
+
+def test_link_groups_needs_close_colours_as_well_as_a_detection():
+    groups = _split_views()
+    every = lambda crop, gid: [g.id for g in groups]  # noqa: E731  a detector firing on all
+    # colours decide: each object's two halves are close, the three objects far apart
+    assert sorted(map(sorted, link_groups(groups, every))) == [[0, 1], [2, 3], [4, 5]]
+    assert sorted(map(sorted, link_groups(groups, every, max_chroma=1.0))) == [
+        [0, 1, 2, 3, 4, 5]]
+    # no detection, no link; ids the groups do not know are ignored
+    assert sorted(map(sorted, link_groups(groups, lambda crop, gid: [99]))) == [
+        [0], [1], [2], [3], [4], [5]]
+    # per_group: fragments looked at per group
+    seen = []
+    link_groups(groups, lambda crop, gid: seen.append(crop) or [], per_group=1)
+    assert len(seen) == len(groups)
+
+
+def test_merge_groups_keeps_every_member_and_summarises_them_all():
+    a, b = _view_group(7, 16, (0, 10, 20)), _view_group(3, 16, (30, 40))
+    m = merge_groups([b, a])
+    assert m.id == 7 and len(m) == 5 and len(a) == 3 and len(b) == 2
+    assert m.image_ids == a.image_ids | b.image_ids
+    mean = np.mean([x.descriptor.chroma for x in a.members + b.members], axis=0)
+    np.testing.assert_allclose(m.chroma, mean, atol=1e-6)
+    assert merge_groups([a, b], group_id=3).id == 3
+
+
+def test_link_and_merge_refuse_bad_input():
+    groups = _split_views()
+    with pytest.raises(ParameterError, match="max_chroma"):
+        link_groups(groups, lambda crop, gid: [], max_chroma=0.0)
+    with pytest.raises(ParameterError, match="per_group"):
+        link_groups(groups, lambda crop, gid: [], per_group=0)
+    with pytest.raises(ParameterError, match="at least one group"):
+        merge_groups([])
+
+
+def test_the_bench_merges_each_objects_linked_groups_into_one():
+    from curiosa.detectors.keypoints import KeypointDetector
+    from curiosa.objects_bench import _linked_groups
+
+    grouper = FragmentGrouper()
+    det = KeypointDetector("sift", budget_ms=None)
+    for g in _split_views():
+        for m in g.members:
+            grouper.restore_member(g.id, m)
+        det.fit_object(g.id, [m.crop for m in g.members], [m.mask for m in g.members])
+    big = {2 * k + half: o for k, o in enumerate(OBJ_IDS) for half in (0, 1)}
+    merged, chosen, report = _linked_groups(grouper, big, det)
+    assert det.exclusive == 0.5  # the detector is left as it was
+    # one merged group per object, named by its largest group, no part left beside it
+    assert chosen == {0: OBJ_IDS[0], 2: OBJ_IDS[1], 4: OBJ_IDS[2]}
+    assert sorted(g.id for g in merged.groups_) == [0, 2, 4]
+    assert all(len(merged.group(g)) == 5 for g in chosen)
+    assert merged.group(2).image_ids == grouper.group(2).image_ids | grouper.group(3).image_ids
+    assert report["linked_sets"] == 3 and report["sets_of_several_objects"] == 0
+    assert report["fragments_per_object"][str(OBJ_IDS[1])] == {
+        "largest_group": 3, "linked_set": 5, "groups": 2}
+    # a set holding two objects' groups goes to the one with most fragments in it; the
+    # other keeps its largest set elsewhere, or none
+    big[1] = OBJ_IDS[2]
+    _m, chosen, report = _linked_groups(grouper, big, det)
+    assert report["sets_of_several_objects"] == 1
+    assert chosen[0] == OBJ_IDS[0] and report["fragments_per_object"][str(OBJ_IDS[0])][
+        "linked_set"] == 3

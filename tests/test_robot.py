@@ -248,6 +248,32 @@ def test_sim_bench_end_to_end(tmp_path, monkeypatch):
                           cascade_groups="biggest")
 
 
+def test_sim_bench_cascades_of_linked_groups(tmp_path, monkeypatch):
+    """`bench objects --group-cascades --cascade-groups linked`: each learned object's
+    linked detector groups merged, one cascade per object, and the links reported."""
+    from curiosa import objects_bench
+    from curiosa.objects_bench import run_objects_bench
+
+    monkeypatch.setattr(objects_bench, "CASCADE_STAGE_POINTS", ())
+    monkeypatch.setattr(objects_bench, "CASCADE_COLOUR_POINTS", ())
+    r = run_objects_bench(coil=None, backgrounds=[FIXTURES / "saliency_mini"], n_objects=2,
+                          seed=0, out=tmp_path, n_negatives=4, methods=("sift",),
+                          progress=False, world="sim", cascades=True, cascade_groups="linked",
+                          cascade_params={"n_positives": 80, "n_stages": 3})
+    full = r["full"]
+    cas = full["cascades"]["cascade-3"]
+    links = cas["links"]
+    per = links["fragments_per_object"]
+    # one cascade per learned object with a detector group, labelled by one of its groups
+    assert len(cas["training"]) == len(per) == full["grouping"]["objects_with_detector_group"]
+    assert all(v["linked_set"] >= v["largest_group"] >= 5 and v["groups"] >= 1
+               for v in per.values())
+    assert links["linked_sets"] >= len(per)
+    assert r["protocol"]["cascade_groups"] == "linked"
+    md = (tmp_path / "objects-sim.md").read_text()
+    assert "linked sets of detector groups" in md and "--cascade-groups linked" in md
+
+
 def test_sim_bench_learns_from_more_views_per_object():
     """`bench objects --world sim --learn-views N`: N learning frames per object, evenly over
     the turn, in three tutor sessions; the default is the COIL protocol's 18."""

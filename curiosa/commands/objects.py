@@ -289,7 +289,9 @@ def bench_objects_command(
     cascade_groups: Annotated[
         str,
         typer.Option(help="With --group-cascades: 'all' detector groups, as the learning "
-                     "loop trains them, or each learned object's 'largest' group."),
+                     "loop trains them, each learned object's 'largest' group, or each "
+                     "learned object's largest set of 'linked' groups (groups whose SIFT "
+                     "detectors fire on each other's fragments, colours close), merged."),
     ] = "all",
     workers: Annotated[int | None, typer.Option(
         help="Local dask worker processes that train the cascades (default: one per "
