@@ -64,6 +64,7 @@ __all__ = [
     "chroma_distance",
     "describe",
     "describe_crop",
+    "group_links",
     "link_groups",
     "measures",
     "merge_groups",
@@ -591,10 +592,7 @@ def link_groups(
         Every group id exactly once, in components of linked groups; the components with
         the most fragments first, the ids within one largest group first.
     """
-    if not 0.0 < max_chroma <= 1.0:
-        raise ParameterError(f"max_chroma must be in (0, 1], got {max_chroma!r}")
-    if isinstance(per_group, bool) or not isinstance(per_group, int) or per_group < 1:
-        raise ParameterError(f"per_group must be an integer >= 1, got {per_group!r}")
+    _check_link_params(max_chroma, per_group)
     by_id = {g.id: g for g in groups}
     parent = {gid: gid for gid in by_id}
 
@@ -605,19 +603,44 @@ def link_groups(
         return x
 
     for g in groups:
-        crops = [m.crop for m in g.members if m.crop is not None]
-        if not crops:
-            continue
-        pick = np.unique(np.linspace(0, len(crops) - 1, min(per_group, len(crops))).astype(int))
-        fired = {int(b) for i in pick for b in detect(crops[i], g.id)} - {g.id}
-        for b in sorted(fired & by_id.keys()):
-            if root(b) != root(g.id) and chroma_distance(g.chroma, by_id[b].chroma)[0] < max_chroma:
-                parent[root(b)] = root(g.id)
+        for b in group_links(g, by_id, detect, max_chroma, per_group):
+            parent[root(b)] = root(g.id)
     comps: dict[int, list[int]] = {}
     for gid in by_id:
         comps.setdefault(root(gid), []).append(gid)
     out = [sorted(c, key=lambda i: (-len(by_id[i]), i)) for c in comps.values()]
     return sorted(out, key=lambda c: (-sum(len(by_id[i]) for i in c), c[0]))
+
+
+def group_links(
+    group: Group,
+    others: dict[int, Group],
+    detect: Callable[[np.ndarray, int], Iterable[int]],
+    max_chroma: float = LINK_MAX_CHROMA,
+    per_group: int = LINK_FRAGMENTS,
+    crops: Sequence[np.ndarray] | None = None,
+) -> list[int]:
+    """The groups of ``others`` (by id) that ``group`` links to, by the rule of
+    :func:`link_groups`: ``detect`` fires on one of ``group``'s fragments (up to
+    ``per_group``, evenly spaced) and the colours are within ``max_chroma``.
+    ``crops``: the fragments' crops when the members hold none (e.g. read from
+    :mod:`curiosa.memory`). Returns sorted ids."""
+    _check_link_params(max_chroma, per_group)
+    if crops is None:
+        crops = [m.crop for m in group.members if m.crop is not None]
+    if not len(crops):
+        return []
+    pick = np.unique(np.linspace(0, len(crops) - 1, min(per_group, len(crops))).astype(int))
+    fired = {int(b) for i in pick for b in detect(crops[i], group.id)} - {group.id}
+    return [b for b in sorted(fired & others.keys())
+            if chroma_distance(group.chroma, others[b].chroma)[0] < max_chroma]
+
+
+def _check_link_params(max_chroma: float, per_group: int) -> None:
+    if not 0.0 < max_chroma <= 1.0:
+        raise ParameterError(f"max_chroma must be in (0, 1], got {max_chroma!r}")
+    if isinstance(per_group, bool) or not isinstance(per_group, int) or per_group < 1:
+        raise ParameterError(f"per_group must be an integer >= 1, got {per_group!r}")
 
 
 def merge_groups(groups: Sequence[Group], group_id: int | None = None) -> Group:

@@ -14,6 +14,9 @@ For every frame:
    painted black, other recent frames with everything cut from them painted black, and
    fragments of the other-coloured groups), retrained
    whenever the group has grown by the factor ``retrain_growth`` since the last training.
+   With ``cascade_link=True`` a cascade also learns from the groups linked to its own
+   (:func:`curiosa.grouping.link_groups`' rule: the keypoint detectors find each other's
+   fragments and the colours are close): one object's views split over several groups.
 
 Steps 2–4 of one frame and the detections of step 1 are one transaction of the
 long-term memory (:meth:`curiosa.memory.Memory.step`).
@@ -33,7 +36,7 @@ from ._validate import check_int
 from .detectors.keypoints import Detection, KeypointDetector, ObjectModel, train_object
 from .errors import ParameterError
 from .extraction import PERCEPTION_SIDE
-from .grouping import chroma_distance, describe_crop
+from .grouping import chroma_distance, describe_crop, group_links
 from .memory import Memory
 
 __all__ = ["CascadeDetection", "LOOP_CASCADE_PARAMS", "ObjectLearner", "StepResult",
@@ -410,6 +413,17 @@ class ObjectLearner:
         simulator, 12 of 20 stages with ``cascade_max_colour=0.3`` gave SIFT or cascade
         82.2 % at 0.46 % false positives (seed 0; every stage at 0.6: 80.0 % at 0.46 %,
         docs/objects.md).
+    cascade_link : bool, default False
+        Train each cascade on the fragments of every group linked to its group as well,
+        directly or through others (a group links to another when that group's keypoint
+        detector, searched as if the group had never been learned, fires on one of its
+        fragments and their colours are within :data:`curiosa.grouping.LINK_MAX_CHROMA`;
+        :func:`curiosa.grouping.group_links`); the linked groups' fragments are then no
+        negatives either. A group's links are looked for when its keypoint detector is
+        (re)trained, against the detectors trained before it, and kept in the memory
+        with that detector (the cascade's ``linked_groups`` and ``positives`` in its
+        stored meta). Measured in ``curiosa bench objects --cascade-groups linked``
+        (docs/objects.md, session 18).
     keypoints_first : bool, default True
         Drop a cascade's window centred inside the outline of another group's keypoint
         detection in the same frame (:func:`keypoints_hold_places`).
@@ -431,6 +445,8 @@ class ObjectLearner:
         The cascades of the learned objects, by group id (empty unless ``cascade``).
     trained_at : dict of int to int
         Members of each group when its detector was last trained.
+    links_ : dict of int to set of int
+        The groups linked to each group (both ways; ``cascade_link`` only).
     """
 
     def __init__(self, memory: Memory, min_members: int = 5, method: str = "sift",
@@ -440,6 +456,7 @@ class ObjectLearner:
                  cascade_neighbours: int = 3,
                  cascade_max_colour: float | None = CASCADE_MAX_COLOUR,
                  cascade_stages: int | None = None,
+                 cascade_link: bool = False,
                  keypoints_first: bool = True,
                  threads: int = 2, perception_side: int | None = PERCEPTION_SIDE) -> None:
         if min_members < 1:
@@ -465,6 +482,7 @@ class ObjectLearner:
                 f"cascade_max_colour must be in (0, 1] or None, got {cascade_max_colour!r}")
         self.cascade_max_colour = cascade_max_colour
         self.cascade_stages = check_int(cascade_stages, "cascade_stages", 1, optional=True)
+        self.cascade_link = bool(cascade_link)
         self.keypoints_first = bool(keypoints_first)
         self.cascade_params = (check_cascade_params(cascade_params) if self.cascade
                                else {**LOOP_CASCADE_PARAMS, **(cascade_params or {})})
@@ -475,9 +493,11 @@ class ObjectLearner:
         self._background: deque = deque(maxlen=CASCADE_OTHER_FRAMES)
         self._new_cascades: dict[int, str] = {}  # trained in this step, loaded after it
         self.trained_at: dict[int, int] = {}
+        self.links_: dict[int, set[int]] = {}
         for row in memory.detectors(self.kind):
             self.detector.add(ObjectModel.from_bytes(row["data"]))
             self.trained_at[row["group_id"]] = row["n_members"]
+            self._add_links(row["group_id"], (row["meta"] or {}).get("links", ()))
         self.cascades: dict[int, cv2.CascadeClassifier] = {}
         if self.cascade:
             for row in memory.detectors(CASCADE_KIND):
@@ -514,27 +534,68 @@ class ObjectLearner:
         model = train_object(group_id, [c for c, _ in pairs], [m for _, m in pairs],
                              method=self.method, max_templates=self.max_templates)
         meta = {"templates": len(model.templates), "keypoints": model.n_keypoints}
+        if self.cascade and self.cascade_link:
+            links = self._find_links(group_id, [c for c, _ in pairs])
+            self._add_links(group_id, links)
+            meta["links"] = sorted(self.links_.get(group_id, ()))
         self.memory.put_detector(group_id, self.kind, model.to_bytes(), len(pairs), meta)
         if self.cascade:
             self._train_cascade(group_id, pairs)
         return model
 
-    def _cascade_negatives(self, group_id: int) -> list[np.ndarray]:
+    def _find_links(self, group_id: int, crops: list[np.ndarray]) -> list[int]:
+        """The groups whose keypoint detectors (those trained before this one) fire on
+        this group's fragments, searched as if it had never been learned, colours close."""
+        grouper = self.memory.grouper
+        others = {gid: grouper.group(gid) for gid in self.detector.models if gid != group_id}
+        if not others:
+            return []
+        exclusive, self.detector.exclusive = self.detector.exclusive, None  # all at a place
+        try:
+            return group_links(grouper.group(group_id), others,
+                               lambda crop, gid: [d.label for d in self.detector.detect(
+                                   crop, budget_ms=None, exclude=[gid])], crops=crops)
+        finally:
+            self.detector.exclusive = exclusive
+
+    def _add_links(self, group_id: int, links: Iterable[int]) -> None:
+        for b in links:
+            self.links_.setdefault(int(group_id), set()).add(int(b))
+            self.links_.setdefault(int(b), set()).add(int(group_id))
+
+    def linked_set(self, group_id: int) -> set[int]:
+        """The group and every group linked to it, directly or through others
+        (:attr:`links_`; just the group without ``cascade_link``)."""
+        out, todo = {int(group_id)}, [int(group_id)]
+        while todo:
+            for b in self.links_.get(todo.pop(), ()):
+                if b not in out:
+                    out.add(b)
+                    todo.append(b)
+        return out
+
+    def _cascade_negatives(self, group_id: int, linked: set[int]) -> list[np.ndarray]:
         # the recent frames are kept in RAM only, so there are none after a restart;
         # the other objects' fragments come from the memory. Measured in
-        # `bench objects --group-cascades` (docs/objects.md).
+        # `bench objects --group-cascades` (docs/objects.md). The linked groups show the
+        # same object: their frames (object painted black) are negatives, their
+        # fragments are not.
         grouper = self.memory.grouper
+        own = [f for h in sorted(linked) for f in self._negatives.get(h, ())]
         return cascade_negatives(
-            self._negatives.get(group_id, ()), self._background, grouper.group(group_id),
-            grouper.groups_,
+            own, self._background, grouper.group(group_id),
+            [h for h in grouper.groups_ if h.id == group_id or h.id not in linked],
             lambda h: [c for c, _ in self.memory.fragment_images(
                 h.id, limit=CASCADE_GROUP_FRAGMENTS)],
             max_distance=grouper.t_chroma)
 
     def _train_cascade(self, group_id: int, pairs) -> bool:
-        negatives = self._cascade_negatives(group_id)
+        linked = self.linked_set(group_id)
+        negatives = self._cascade_negatives(group_id, linked)
         if not negatives:  # nothing to tell the object from yet: try at the next training
             return False
+        pairs = list(pairs) + [p for h in sorted(linked - {group_id})
+                               for p in self.memory.fragment_images(h)]
         trainer = cascade_trainer()(
             [c for c, _ in pairs], [m for _, m in pairs], negatives, **self.cascade_params
         )
@@ -542,7 +603,8 @@ class ObjectLearner:
         meta = {"kind": "opencv cascade XML", "stages": len(trainer.stages_),
                 "weak": sum(len(st) for st, _ in trainer.stages_),
                 "training_s": round(trainer.training_time_, 1),
-                "negative_images": trainer.n_negative_images_}
+                "negative_images": trainer.n_negative_images_,
+                "positives": len(pairs), "linked_groups": sorted(linked - {group_id})}
         self.memory.put_detector(group_id, CASCADE_KIND, xml.encode(), len(pairs), meta)
         self._new_cascades[group_id] = xml
         return True

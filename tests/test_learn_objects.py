@@ -282,3 +282,46 @@ def test_cascade_errors_name_the_problem(tmp_path, frames):
         assert len(ObjectLearner(mem, min_members=1).detector) == 1
     with pytest.raises(ParameterError, match="cv2.CascadeClassifier"):
         load_cascade("not xml at all")
+
+
+def _truck_frame(angles, seed: int) -> np.ndarray:
+    """The truck at each of ``angles`` (one copy per angle) on a plain table."""
+    rng = np.random.default_rng(seed)
+    bg = np.full((240, 320, 3), (150, 140, 130), np.uint8)
+    bg = np.clip(bg + rng.normal(0, 4, bg.shape), 0, 255).astype(np.uint8)
+    items = [(19, *view(19, a)) for a in angles]
+    return compose(bg, np.zeros((240, 320), bool), items, rng, [100] * len(items)).image
+
+
+def test_linked_cascades_learn_from_every_group_of_their_object(tmp_path):
+    # the truck alone, then two trucks per frame: one image gives one group one
+    # fragment, so the second truck starts a second group of the same object
+    stream = [((a,), f"one{a}") for a in (0, 10, 20, 30, 40)] + [
+        ((a, b), f"two{a}") for a, b in ((0, 20), (10, 30), (20, 40), (30, 60), (40, 0))]
+    stored = {}
+    for link in (False, True):
+        with Memory(tmp_path / f"{link}.mem") as mem:
+            learner = ObjectLearner(mem, min_members=3, retrain_growth=10, cascade=True,
+                                    cascade_params=SMALL_CASCADE, cascade_link=link)
+            for k, (angles, fid) in enumerate(stream):
+                learner.step(_truck_frame(angles, k), fid)
+            first = _group_of(mem, "one0")
+            (second,) = set(learner.cascades) - {first}
+            stored[link] = {d["group_id"]: d["meta"] for d in mem.detectors("cascade-opencv-xml")}
+            n_first = len(mem.fragment_rows(first))
+    assert set(stored[True]) == set(stored[False]) == {first, second}
+    # the second group's keypoint detector was trained after the first one's, found the
+    # first group's fragments and linked the two
+    linked, alone = stored[True][second], stored[False][second]
+    assert linked["linked_groups"] == [first] and alone["linked_groups"] == []
+    assert alone["positives"] == 3 and 3 + 5 <= linked["positives"] <= 3 + n_first
+    assert stored[True][first]["linked_groups"] == []  # trained before the link was known
+    # the links are kept with the keypoint detectors: a reopened memory has them
+    with Memory(tmp_path / "True.mem") as mem:
+        reopened = ObjectLearner(mem, min_members=3, cascade=True, cascade_link=True)
+        assert reopened.links_ == {first: {second}, second: {first}}
+        assert reopened.linked_set(first) == {first, second}
+        kp = {d["group_id"]: d["meta"] for d in mem.detectors("keypoints-sift")}
+        assert kp[second]["links"] == [first]
+    with Memory(tmp_path / "False.mem") as mem:
+        assert ObjectLearner(mem, min_members=3, cascade=True).links_ == {}

@@ -99,6 +99,10 @@ def learn_objects_command(
         help="--cascade: run each cascade cut to its first this many stages (the memory "
         "keeps them all; 0: every stage trained). Fewer stages find more of the object "
         "and more clutter, which the colour filter then drops.")] = 0,
+    cascade_link: Annotated[bool, typer.Option(
+        help="--cascade: train each cascade on the fragments of the groups linked to its "
+        "own as well (their keypoint detectors find each other's fragments, colours "
+        "close): one object's views often fall into several groups.")] = False,
     perception_side: Annotated[int, typer.Option(
         help="Extract and group on the frame shrunk to this long side (the thesis's "
         "320x240); the detectors learn from and search the full frame. 0: everything at "
@@ -147,7 +151,8 @@ def learn_objects_command(
         _learn(mem, memory, images, video, camera, out, min_members, method, p, config,
                every, max_frames, budget_ms, quiet, cascade, (sim, sim_photos, seed, frame),
                cascade_neighbours=cascade_neighbours, cascade_max_colour=cascade_max_colour,
-               cascade_stages=cascade_stages or None, perception_side=perception_side or None)
+               cascade_stages=cascade_stages or None, perception_side=perception_side or None,
+               cascade_link=cascade_link)
     finally:
         mem.close()
 
@@ -177,7 +182,8 @@ def _frames_from_sim(n: int, photos: Path, seed: int, every: int,
 def _learn(mem, memory, images, video, camera, out, min_members, method, p, config, every,
            max_frames, budget_ms, quiet, cascade, sim=(None, None, 0, (320, 240)),
            cascade_neighbours: int = 3, cascade_max_colour: float = 0.6,
-           cascade_stages: int | None = None, perception_side: int | None = 320) -> None:
+           cascade_stages: int | None = None, perception_side: int | None = 320,
+           cascade_link: bool = False) -> None:
     import cv2
     from tqdm import tqdm
 
@@ -214,7 +220,7 @@ def _learn(mem, memory, images, video, camera, out, min_members, method, p, conf
                             config=config, budget_ms=budget_ms, cascade=cascade,
                             cascade_neighbours=cascade_neighbours,
                             cascade_max_colour=cascade_max_colour,
-                            cascade_stages=cascade_stages,
+                            cascade_stages=cascade_stages, cascade_link=cascade_link,
                             perception_side=perception_side)
     done = skipped = n_det = 0
     bar = tqdm(total=total, desc="learning", unit="frame", disable=quiet)
