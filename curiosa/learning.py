@@ -40,7 +40,7 @@ from .grouping import chroma_distance, describe_crop, group_links
 from .memory import Memory
 
 __all__ = ["CascadeDetection", "LOOP_CASCADE_PARAMS", "ObjectLearner", "StepResult",
-           "CASCADE_MAX_COLOUR", "best_cascade_windows", "cascade_negatives",
+           "CASCADE_MAX_COLOUR", "CASCADE_STAGES", "best_cascade_windows", "cascade_negatives",
            "check_cascade_params", "load_cascade",
            "other_object_groups", "raw_cascade_windows"]
 
@@ -211,10 +211,17 @@ def raw_cascade_windows(cascades: dict[int, cv2.CascadeClassifier],
 
 
 #: The loop's largest chromaticity distance between a cascade's window and its group
-#: (``ObjectLearner(cascade_max_colour=...)``). Picked on a five-object simulator run; on
-#: the 20-object one (seed 0, 3 neighbours) it cut the false positives from 6.95 % to
-#: 0.43 % for 39.4 -> 38.3 % detection (docs/objects.md).
-CASCADE_MAX_COLOUR = 0.6
+#: (``ObjectLearner(cascade_max_colour=...)``), and the stages each learned cascade runs
+#: with (``ObjectLearner(cascade_stages=...)``; the memory keeps every stage trained).
+#: Until session 18: every stage and 0.6 (picked on a five-object simulator run), which at
+#: the loop's 3 neighbours fired on 1.6-1.8 % of the (frame, object) pairs of the
+#: 20-object simulator bench. Cut to 12 stages and within 0.3, three trainings (seeds 0
+#: and 1, largest groups; seed 0, linked groups) gave 38.3 / 42.2 / 39.4 % of the
+#: held-out views at 0.18 / 0.39 / 0.11 %, and SIFT or cascade 82.2 / 67.2 / 80.6 % at
+#: 0.46 / 0.96 / 0.41 % (every stage, 0.6: 83.3 / 69.4 / 83.3 % at 1.7 / 1.9 / 1.7 %);
+#: the thesis's cascade: 81.3 % at about 0.5 % (docs/objects.md, sessions 17-18).
+CASCADE_MAX_COLOUR = 0.3
+CASCADE_STAGES = 12
 
 #: Share of a cascade window cut from each side before its colours are compared with the
 #: group's: the free margin the cascade was trained with (``margin`` 0.08 of the object on
@@ -397,22 +404,21 @@ class ObjectLearner:
     cascade_neighbours : int, default 3
         A cascade's window counts when more than this many raw windows group around it
         (OpenCV's ``minNeighbors``; :func:`best_cascade_windows`). Higher is stricter:
-        on the simulator (seed 0, with the colour filter) 3 / 12 / 24 give 38 / 23 / 15 %
-        detection at 0.43 / 0.14 / 0.02 % false positives (docs/objects.md).
-    cascade_max_colour : float or None, default 0.6
+        on the simulator (seed 0, 12 stages, colour within 0.3) 3 / 12 / 24 give 38.3 /
+        37.2 / 35.6 % detection at 0.18 / 0.11 / 0.09 % false positives
+        (docs/objects.md).
+    cascade_max_colour : float or None, default 0.3
         Drop a cascade's window whose chromaticity histogram is farther than this from its
         group's (histogram-intersection distance in (0, 1], :data:`CASCADE_MAX_COLOUR`): a
         cascade sees grey levels only, so it fires on other objects of the object's
         shape; None (or 1) keeps every window, as the thesis does.
-    cascade_stages : int or None, default None
+    cascade_stages : int or None, default 12
         Run each cascade cut to its first this many stages
-        (:func:`curiosa.detectors.cascade.truncate_cascade`); the memory keeps every stage
-        trained, so this can change when the memory is reopened. Fewer stages find more
-        held-out views of the object and more clutter, which the colour filter
-        (``cascade_max_colour``) then rejects. None: every stage trained. On the
-        simulator, 12 of 20 stages with ``cascade_max_colour=0.3`` gave SIFT or cascade
-        82.2 % at 0.46 % false positives (seed 0; every stage at 0.6: 80.0 % at 0.46 %,
-        docs/objects.md).
+        (:func:`curiosa.detectors.cascade.truncate_cascade`, :data:`CASCADE_STAGES`); the
+        memory keeps every stage trained, so this can change when the memory is
+        reopened. Fewer stages find more held-out views of the object and more clutter,
+        which the colour filter (``cascade_max_colour``) then rejects. None: every stage
+        trained (as the thesis). The defaults' measurements: :data:`CASCADE_MAX_COLOUR`.
     cascade_link : bool, default False
         Train each cascade on the fragments of every group linked to its group as well,
         directly or through others (a group links to another when that group's keypoint
@@ -455,7 +461,7 @@ class ObjectLearner:
                  cascade: bool = False, cascade_params: dict | None = None,
                  cascade_neighbours: int = 3,
                  cascade_max_colour: float | None = CASCADE_MAX_COLOUR,
-                 cascade_stages: int | None = None,
+                 cascade_stages: int | None = CASCADE_STAGES,
                  cascade_link: bool = False,
                  keypoints_first: bool = True,
                  threads: int = 2, perception_side: int | None = PERCEPTION_SIDE) -> None:

@@ -103,7 +103,6 @@ from .extraction import PERCEPTION_SIDE, Fragment, extract_objects_scaled
 from .grouping import FragmentGrouper, Group, link_groups, merge_groups
 from .learning import (
     CASCADE_GROUP_FRAGMENTS,
-    CASCADE_MAX_COLOUR,
     CASCADE_OTHER_FRAMES,
     cascade_negatives,
     check_cascade_params,
@@ -424,7 +423,10 @@ def _group_cascades(grouper, big: dict[int, int], learn_scenes, params: dict,
 #: filter ("no-filter"); and session 7's rule, no filter and a shared place to the most
 #: windows ("by-neighbours").
 CASCADE_VARIANTS = ("", "no-filter", "by-neighbours")
-CASCADE_COLOUR_MAX = CASCADE_MAX_COLOUR  # the loop's default
+#: The colour threshold of the bench's plain rows: the loop's default until session 18
+#: (since: 0.3 and 12 stages, the rows ``cascade-<k>-s12-c0.3``), kept so that the rows
+#: compare across sessions.
+CASCADE_COLOUR_MAX = 0.6
 
 #: Stricter colour thresholds of the loop's rule the bench also reports (variant
 #: ``c<d>``), and the stage counts each trained cascade is also cut to
