@@ -419,7 +419,7 @@ class ObjectLearner:
         reopened. Fewer stages find more held-out views of the object and more clutter,
         which the colour filter (``cascade_max_colour``) then rejects. None: every stage
         trained (as the thesis). The defaults' measurements: :data:`CASCADE_MAX_COLOUR`.
-    cascade_link : bool, default False
+    cascade_link : bool, default True
         Train each cascade on the fragments of every group linked to its group as well,
         directly or through others (a group links to another when that group's keypoint
         detector, searched as if the group had never been learned, fires on one of its
@@ -428,8 +428,12 @@ class ObjectLearner:
         negatives either. A group's links are looked for when its keypoint detector is
         (re)trained, against the detectors trained before it, and kept in the memory
         with that detector (the cascade's ``linked_groups`` and ``positives`` in its
-        stored meta). Measured in ``curiosa bench objects --cascade-groups linked``
-        (docs/objects.md, session 18).
+        stored meta). On the simulator bench one cascade per object's linked groups
+        (``curiosa bench objects --cascade-groups linked``, docs/objects.md, session 18)
+        found 49.4 % of seed 1's held-out views at 0.27 % false positives where one per
+        object's largest group found 42.2 % at 0.39 % (12 stages, colour within 0.3, 3
+        neighbours); on seed 0, whose groups link less, 39.4 % at 0.11 % against 38.3 %
+        at 0.18 %. False: each cascade learns from its own group only.
     keypoints_first : bool, default True
         Drop a cascade's window centred inside the outline of another group's keypoint
         detection in the same frame (:func:`keypoints_hold_places`).
@@ -462,7 +466,7 @@ class ObjectLearner:
                  cascade_neighbours: int = 3,
                  cascade_max_colour: float | None = CASCADE_MAX_COLOUR,
                  cascade_stages: int | None = CASCADE_STAGES,
-                 cascade_link: bool = False,
+                 cascade_link: bool = True,
                  keypoints_first: bool = True,
                  threads: int = 2, perception_side: int | None = PERCEPTION_SIDE) -> None:
         if min_members < 1:

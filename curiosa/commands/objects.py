@@ -104,7 +104,7 @@ def learn_objects_command(
     cascade_link: Annotated[bool, typer.Option(
         help="--cascade: train each cascade on the fragments of the groups linked to its "
         "own as well (their keypoint detectors find each other's fragments, colours "
-        "close): one object's views often fall into several groups.")] = False,
+        "close): one object's views often fall into several groups.")] = True,
     perception_side: Annotated[int, typer.Option(
         help="Extract and group on the frame shrunk to this long side (the thesis's "
         "320x240); the detectors learn from and search the full frame. 0: everything at "
@@ -185,7 +185,7 @@ def _learn(mem, memory, images, video, camera, out, min_members, method, p, conf
            max_frames, budget_ms, quiet, cascade, sim=(None, None, 0, (320, 240)),
            cascade_neighbours: int = 3, cascade_max_colour: float = 0.3,
            cascade_stages: int | None = 12, perception_side: int | None = 320,
-           cascade_link: bool = False) -> None:
+           cascade_link: bool = True) -> None:
     import cv2
     from tqdm import tqdm
 
