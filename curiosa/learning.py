@@ -233,7 +233,8 @@ def best_cascade_windows(raw: dict[int, np.ndarray], min_neighbours: int = 3,
                          sizes: dict[int, tuple[float, float]] | None = None,
                          image: np.ndarray | None = None,
                          chroma: dict[int, np.ndarray] | None = None,
-                         max_colour_distance: float | None = None
+                         max_colour_distance: float | None = None,
+                         colour_share: float | None = None
                          ) -> list[CascadeDetection]:
     """The detections of a frame's cascades: the rule of the learning loop and of
     ``bench objects --group-cascades``.
@@ -265,6 +266,12 @@ def best_cascade_windows(raw: dict[int, np.ndarray], min_neighbours: int = 3,
         Each group's chromaticity histogram (``Group.chroma``), with ``image``.
     max_colour_distance : float, optional
         In (0, 1]; needs ``image`` and ``chroma``.
+    colour_share : float in (0, 1], optional
+        Compare colours one way: the distance becomes ``1 - sum(min(H_G, H_W / s))``,
+        the share of the group's colours the window lacks when the object may fill only
+        ``s`` of the window (the rest is background, whose colours then cost nothing).
+        None: the symmetric intersection distance, under which a window the object
+        fills by 60 % is at least 0.4 from its group even when the colours agree.
 
     Returns
     -------
@@ -297,12 +304,17 @@ def best_cascade_windows(raw: dict[int, np.ndarray], min_neighbours: int = 3,
             x, y, w, h = d.bbox
             dx, dy = int(w * CASCADE_COLOUR_INSET), int(h * CASCADE_COLOUR_INSET)
             crop = image[max(y + dy, 0) : y + h - dy, max(x + dx, 0) : x + w - dx]
-            dist[d.label] = (float(chroma_distance(chroma[d.label],
-                                                   describe_crop(
-                                                       np.ascontiguousarray(crop)).chroma)[0])
-                             if crop.size else 1.0)
+            if not crop.size:
+                dist[d.label] = 1.0
+            else:
+                hw = describe_crop(np.ascontiguousarray(crop)).chroma
+                if colour_share is not None:
+                    hw = hw / np.float32(colour_share)
+                dist[d.label] = float(chroma_distance(chroma[d.label], hw)[0])
         return dist[d.label]
 
+    if colour_share is not None and not 0.0 < colour_share <= 1.0:
+        raise ParameterError(f"colour_share must be in (0, 1], got {colour_share!r}")
     if max_colour_distance is not None:
         if not by_colour:
             raise ParameterError("max_colour_distance needs the frame (image) and the "

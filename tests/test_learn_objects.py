@@ -258,6 +258,28 @@ def test_best_cascade_windows_gives_a_shared_place_to_the_matching_colour():
         best_cascade_windows(raw, max_colour_distance=0.6)
 
 
+def test_colour_share_forgives_the_background_around_an_object():
+    from curiosa.grouping import describe_crop
+
+    rng = np.random.default_rng(0)
+    frame = np.clip(rng.normal(128, 6, (240, 320, 3)), 0, 255).astype(np.uint8)
+    frame[100:160, 50:80] = (200, 30, 30)  # a red object filling half of its window
+    frame[100:160, 200:260] = (30, 40, 200)  # and a blue one filling its window
+    red = describe_crop(frame[100:160, 50:80]).chroma
+    on_red, on_blue = _windows(35, 100, 60, 8, 0), _windows(200, 100, 60, 8, 1)
+    keep = lambda raw, **kw: best_cascade_windows(  # noqa: E731
+        raw, image=frame, chroma={1: red}, max_colour_distance=0.3, **kw)
+    # symmetric: the grey half of the window is as far from red as the other colours
+    assert keep({1: on_red}) == []
+    (d,) = keep({1: on_red}, colour_share=0.5)
+    assert 35 - 3 <= d.bbox[0] <= 35 + 3
+    # one way, the group's colours must still be there
+    assert keep({1: on_blue}, colour_share=0.5) == []
+    for bad in (0.0, 1.5):
+        with pytest.raises(ParameterError, match="colour_share"):
+            keep({1: on_red}, colour_share=bad)
+
+
 def test_cascade_errors_name_the_problem(tmp_path, frames):
     with Memory(tmp_path / "e.mem") as mem:
         with pytest.raises(ParameterError, match="cascade_params"):
