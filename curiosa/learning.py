@@ -468,7 +468,8 @@ class ObjectLearner:
     trained_at : dict of int to int
         Members of each group when its detector was last trained.
     links_ : dict of int to set of int
-        The groups linked to each group (both ways; ``cascade_link`` only).
+        The groups linked to each group, both ways (found with ``cascade=True`` and
+        ``cascade_link=True``, read back from the memory either way).
     """
 
     def __init__(self, memory: Memory, min_members: int = 5, method: str = "sift",
@@ -557,9 +558,9 @@ class ObjectLearner:
                              method=self.method, max_templates=self.max_templates)
         meta = {"templates": len(model.templates), "keypoints": model.n_keypoints}
         if self.cascade and self.cascade_link:
-            links = self._find_links(group_id, [c for c, _ in pairs])
-            self._add_links(group_id, links)
-            meta["links"] = sorted(self.links_.get(group_id, ()))
+            self._add_links(group_id, self._find_links(group_id, [c for c, _ in pairs]))
+        if self.links_.get(group_id):  # kept even when this learner does not link
+            meta["links"] = sorted(self.links_[group_id])
         self.memory.put_detector(group_id, self.kind, model.to_bytes(), len(pairs), meta)
         if self.cascade:
             self._train_cascade(group_id, pairs)
@@ -587,7 +588,7 @@ class ObjectLearner:
 
     def linked_set(self, group_id: int) -> set[int]:
         """The group and every group linked to it, directly or through others
-        (:attr:`links_`; just the group without ``cascade_link``)."""
+        (:attr:`links_`)."""
         out, todo = {int(group_id)}, [int(group_id)]
         while todo:
             for b in self.links_.get(todo.pop(), ()):
@@ -612,7 +613,7 @@ class ObjectLearner:
             max_distance=grouper.t_chroma)
 
     def _train_cascade(self, group_id: int, pairs) -> bool:
-        linked = self.linked_set(group_id)
+        linked = self.linked_set(group_id) if self.cascade_link else {group_id}
         negatives = self._cascade_negatives(group_id, linked)
         if not negatives:  # nothing to tell the object from yet: try at the next training
             return False

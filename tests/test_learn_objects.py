@@ -347,3 +347,16 @@ def test_linked_cascades_learn_from_every_group_of_their_object(tmp_path):
         assert kp[second]["links"] == [first]
     with Memory(tmp_path / "False.mem") as mem:
         assert ObjectLearner(mem, min_members=3, cascade=True).links_ == {}
+    # links read back but not wanted: the cascades retrained now (both groups grew by
+    # more than 1.5 since) learn from their own groups only, and the links stay stored
+    with Memory(tmp_path / "True.mem") as mem:
+        alone = ObjectLearner(mem, min_members=3, cascade=True, cascade_link=False,
+                              cascade_params=SMALL_CASCADE)
+        assert alone.links_ == {first: {second}, second: {first}}
+        assert set(alone.step(_truck_frame((10,), 99), "again").trained) == {first, second}
+        meta = {d["group_id"]: d["meta"] for d in mem.detectors("cascade-opencv-xml")}
+        for g in (first, second):
+            assert meta[g]["linked_groups"] == []
+            assert meta[g]["positives"] == len(mem.fragment_rows(g))
+    with Memory(tmp_path / "True.mem") as mem:
+        assert ObjectLearner(mem, cascade=True).links_ == {first: {second}, second: {first}}
