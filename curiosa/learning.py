@@ -40,8 +40,8 @@ from .grouping import chroma_distance, describe_crop, group_links
 from .memory import Memory
 
 __all__ = ["CascadeDetection", "LOOP_CASCADE_PARAMS", "ObjectLearner", "StepResult",
-           "CASCADE_MAX_COLOUR", "CASCADE_STAGES", "best_cascade_windows", "cascade_negatives",
-           "check_cascade_params", "load_cascade",
+           "CASCADE_COLOUR_SHARE", "CASCADE_MAX_COLOUR", "CASCADE_STAGES",
+           "best_cascade_windows", "cascade_negatives", "check_cascade_params", "load_cascade",
            "other_object_groups", "raw_cascade_windows"]
 
 
@@ -222,6 +222,17 @@ def raw_cascade_windows(cascades: dict[int, cv2.CascadeClassifier],
 #: the thesis's cascade: 81.3 % at about 0.5 % (docs/objects.md, sessions 17-18).
 CASCADE_MAX_COLOUR = 0.3
 CASCADE_STAGES = 12
+#: ``ObjectLearner(cascade_colour_share=...)``: None, the symmetric colour distance.
+CASCADE_COLOUR_SHARE = None
+
+
+def _check_share(value, name: str) -> float | None:
+    """``value`` if it is None or a number in (0, 1], else a ParameterError naming it."""
+    if value is not None and (isinstance(value, bool)
+                              or not isinstance(value, int | float | np.floating)
+                              or not 0.0 < value <= 1.0):
+        raise ParameterError(f"{name} must be in (0, 1] or None, got {value!r}")
+    return value
 
 #: Share of a cascade window cut from each side before its colours are compared with the
 #: group's: the free margin the cascade was trained with (``margin`` 0.08 of the object on
@@ -313,8 +324,7 @@ def best_cascade_windows(raw: dict[int, np.ndarray], min_neighbours: int = 3,
                 dist[d.label] = float(chroma_distance(chroma[d.label], hw)[0])
         return dist[d.label]
 
-    if colour_share is not None and not 0.0 < colour_share <= 1.0:
-        raise ParameterError(f"colour_share must be in (0, 1], got {colour_share!r}")
+    _check_share(colour_share, "colour_share")
     if max_colour_distance is not None:
         if not by_colour:
             raise ParameterError("max_colour_distance needs the frame (image) and the "
@@ -424,6 +434,10 @@ class ObjectLearner:
         group's (histogram-intersection distance in (0, 1], :data:`CASCADE_MAX_COLOUR`): a
         cascade sees grey levels only, so it fires on other objects of the object's
         shape; None (or 1) keeps every window, as the thesis does.
+    cascade_colour_share : float or None, default None
+        Compare a window's colours with its group's one way
+        (:func:`best_cascade_windows`'s ``colour_share``, :data:`CASCADE_COLOUR_SHARE`):
+        the object may fill only this share of the window. None: the symmetric distance.
     cascade_stages : int or None, default 12
         Run each cascade cut to its first this many stages
         (:func:`curiosa.detectors.cascade.truncate_cascade`, :data:`CASCADE_STAGES`); the
@@ -478,6 +492,7 @@ class ObjectLearner:
                  cascade: bool = False, cascade_params: dict | None = None,
                  cascade_neighbours: int = 3,
                  cascade_max_colour: float | None = CASCADE_MAX_COLOUR,
+                 cascade_colour_share: float | None = CASCADE_COLOUR_SHARE,
                  cascade_stages: int | None = CASCADE_STAGES,
                  cascade_link: bool = True,
                  keypoints_first: bool = True,
@@ -497,13 +512,8 @@ class ObjectLearner:
         self.config = config
         self.cascade = bool(cascade)
         self.cascade_neighbours = check_int(cascade_neighbours, "cascade_neighbours", 0)
-        if cascade_max_colour is not None and (
-                isinstance(cascade_max_colour, bool)
-                or not isinstance(cascade_max_colour, int | float | np.floating)
-                or not 0.0 < cascade_max_colour <= 1.0):
-            raise ParameterError(
-                f"cascade_max_colour must be in (0, 1] or None, got {cascade_max_colour!r}")
-        self.cascade_max_colour = cascade_max_colour
+        self.cascade_max_colour = _check_share(cascade_max_colour, "cascade_max_colour")
+        self.cascade_colour_share = _check_share(cascade_colour_share, "cascade_colour_share")
         self.cascade_stages = check_int(cascade_stages, "cascade_stages", 1, optional=True)
         self.cascade_link = bool(cascade_link)
         self.keypoints_first = bool(keypoints_first)
@@ -646,7 +656,7 @@ class ObjectLearner:
         return best_cascade_windows(raw_cascade_windows(self.cascades, image),
                                     self.cascade_neighbours, image=image, chroma=chroma,
                                     max_colour_distance=self.cascade_max_colour if colour
-                                    else None)
+                                    else None, colour_share=self.cascade_colour_share)
 
     def step(self, image: np.ndarray, image_id: str, source: str | None = None) -> StepResult:
         """Process one frame (detect, extract, group, learn) as one memory step."""

@@ -141,6 +141,9 @@ def test_cli_errors(tmp_path):
     p = run("learn-objects", "--images", str(tmp_path), "--memory", str(tmp_path / "c.mem"),
             "--cascade", "--cascade-stages", "-1")
     assert p.returncode == 2 and "--cascade-stages must be >= 0" in p.stderr
+    p = run("learn-objects", "--images", str(tmp_path), "--memory", str(tmp_path / "c.mem"),
+            "--cascade", "--cascade-colour-share", "1.2")
+    assert p.returncode == 2 and "--cascade-colour-share must be in [0, 1]" in p.stderr
     assert not (tmp_path / "c.mem").exists()  # refused before anything is written
     assert "objects" in run("bench", "--help").stdout
 
@@ -292,6 +295,8 @@ def test_cascade_errors_name_the_problem(tmp_path, frames):
         for bad in (0.0, 1.5, "0.6", True):
             with pytest.raises(ParameterError, match="cascade_max_colour"):
                 ObjectLearner(mem, cascade=True, cascade_max_colour=bad)
+            with pytest.raises(ParameterError, match="cascade_colour_share"):
+                ObjectLearner(mem, cascade=True, cascade_colour_share=bad)
         learner = ObjectLearner(mem, min_members=1)
         learner.step(frames[0][1], frames[0][0])
         gid = _group_of(mem, frames[0][0])

@@ -96,6 +96,10 @@ def learn_objects_command(
         help="--cascade: drop a window whose colours are farther than this from its "
         "object's (chromaticity histogram distance, 0-1; 1 keeps every window, as the "
         "thesis does). Until session 18: 0.6.")] = 0.3,
+    cascade_colour_share: Annotated[float, typer.Option(
+        help="--cascade: compare a window's colours with its object's one way, as if the "
+        "object filled only this share of the window (0-1; 0: the symmetric distance, "
+        "which counts the window's background against the object).")] = 0.0,
     cascade_stages: Annotated[int, typer.Option(
         help="--cascade: run each cascade cut to its first this many stages (the memory "
         "keeps them all; 0: every stage trained, as the thesis). Fewer stages find more "
@@ -146,6 +150,9 @@ def learn_objects_command(
             f"--cascade-max-colour must be in (0, 1], got {cascade_max_colour}")
     if cascade_stages < 0:
         raise ParameterError(f"--cascade-stages must be >= 0, got {cascade_stages}")
+    if not 0.0 <= cascade_colour_share <= 1.0:
+        raise ParameterError(
+            f"--cascade-colour-share must be in [0, 1], got {cascade_colour_share}")
     mem = Memory(memory)  # first: a foreign or damaged file is refused before any work
     try:
         if config is None:
@@ -154,7 +161,7 @@ def learn_objects_command(
                every, max_frames, budget_ms, quiet, cascade, (sim, sim_photos, seed, frame),
                cascade_neighbours=cascade_neighbours, cascade_max_colour=cascade_max_colour,
                cascade_stages=cascade_stages or None, perception_side=perception_side or None,
-               cascade_link=cascade_link)
+               cascade_link=cascade_link, cascade_colour_share=cascade_colour_share or None)
     finally:
         mem.close()
 
@@ -185,7 +192,7 @@ def _learn(mem, memory, images, video, camera, out, min_members, method, p, conf
            max_frames, budget_ms, quiet, cascade, sim=(None, None, 0, (320, 240)),
            cascade_neighbours: int = 3, cascade_max_colour: float = 0.3,
            cascade_stages: int | None = 12, perception_side: int | None = 320,
-           cascade_link: bool = True) -> None:
+           cascade_link: bool = True, cascade_colour_share: float | None = None) -> None:
     import cv2
     from tqdm import tqdm
 
@@ -223,6 +230,7 @@ def _learn(mem, memory, images, video, camera, out, min_members, method, p, conf
                             cascade_neighbours=cascade_neighbours,
                             cascade_max_colour=cascade_max_colour,
                             cascade_stages=cascade_stages, cascade_link=cascade_link,
+                            cascade_colour_share=cascade_colour_share,
                             perception_side=perception_side)
     done = skipped = n_det = 0
     bar = tqdm(total=total, desc="learning", unit="frame", disable=quiet)
