@@ -436,18 +436,25 @@ CASCADE_COLOUR_MAX = 0.6
 #: is a cheaper way to reject the clutter.
 CASCADE_COLOUR_POINTS = (0.3, 0.4)
 CASCADE_STAGE_POINTS = (12, 16)
+#: One-way colour comparisons the bench also reports (variant ``w<s>-c<d>``, also on the
+#: cut cascades): ``best_cascade_windows(colour_share=s, max_colour_distance=d)``, the
+#: object filling only ``s`` of its window (session 18, chosen on seed 1).
+CASCADE_SHARE_POINTS = ((0.7, 0.2),)
 
 
-def _variant_rule(variant: str) -> tuple[bool, float | None]:
-    """(settle a shared place by colour, largest colour distance or None) of a variant of
-    the cascades' rule: ``""``, ``"no-filter"``, ``"by-neighbours"``, ``"c<d>"``,
-    ``"s<n>"`` or ``"s<n>-c<d>"``."""
+def _variant_rule(variant: str) -> tuple[bool, float | None, float | None]:
+    """(settle a shared place by colour, largest colour distance or None, one-way colour
+    share or None) of a variant of the cascades' rule: ``""``, ``"no-filter"``,
+    ``"by-neighbours"``, or ``[s<n>-][w<s>-]c<d>`` and ``s<n>``."""
     if variant == "by-neighbours":
-        return False, None
+        return False, None, None
     if variant == "no-filter":
-        return True, None
-    colours = [float(p[1:]) for p in variant.split("-") if p.startswith("c")]
-    return True, colours[0] if colours else CASCADE_COLOUR_MAX
+        return True, None, None
+    parts = variant.split("-")
+    colours = [float(p[1:]) for p in parts if p.startswith("c")]
+    shares = [float(p[1:]) for p in parts if p.startswith("w")]
+    return (True, colours[0] if colours else CASCADE_COLOUR_MAX,
+            shares[0] if shares else None)
 
 
 #: Which detector groups get a cascade: every one, as in the learning loop; each
@@ -535,10 +542,11 @@ def _cascade_detections(cascades: dict, tests, chroma: dict, neighbours=CASCADE_
         t0 = time.perf_counter()  # all cascades and the rule of keys[0]
         raw = raw_cascade_windows(cascades, s.image)
         for i, (k, v) in enumerate(keys):
-            by_colour, max_colour = _variant_rule(v)
+            by_colour, max_colour, share = _variant_rule(v)
             colour = dict(image=s.image, chroma=chroma) if by_colour else {}
             out[(k, v)].append(best_cascade_windows(raw, k, **colour,
-                                                    max_colour_distance=max_colour))
+                                                    max_colour_distance=max_colour,
+                                                    colour_share=share))
             if i == 0:
                 ms.append((time.perf_counter() - t0) * 1000.0)
     return out, ms
@@ -579,7 +587,8 @@ def _cascade_measures(grouper, big, learn_scenes, tests, learned, params, keypoi
     train_s = time.perf_counter() - t0
     gid_obj = {gid: big[gid] for gid in cascades}
     chroma = {g: grouper.group(g).chroma for g in cascades}
-    colours = tuple(f"c{c}" for c in CASCADE_COLOUR_POINTS)
+    colours = tuple(f"c{c}" for c in CASCADE_COLOUR_POINTS) + tuple(
+        f"w{s}-c{c}" for s, c in CASCADE_SHARE_POINTS)
     per_k, ms = _cascade_detections(cascades, tests, chroma=chroma,
                                     variants=CASCADE_VARIANTS + colours)
     ms_of = dict.fromkeys(per_k, ms)  # each row's ms per frame: its own cascades'
@@ -1328,7 +1337,9 @@ def _variant_text(variant: str) -> str:
         return fixed[variant]
     stages = [p[1:] for p in variant.split("-") if p.startswith("s")]
     cut = f", cut to the first {stages[0]} stages" if stages else ""
-    return f"{cut}, the loop's rule: colour distance ≤ {_variant_rule(variant)[1]}"
+    _by, colour, share = _variant_rule(variant)
+    way = f" one way (the object filling {share} of the window)" if share else ""
+    return f"{cut}, the loop's rule: colour distance{way} ≤ {colour}"
 
 
 def _cascade_rows(f: dict, o: dict) -> list[str]:

@@ -201,10 +201,13 @@ def test_sim_bench_end_to_end(tmp_path, monkeypatch):
             "cascade-3-by-neighbours"} <= set(cas)
     # the same cascades at stricter colour thresholds and cut to their first 2 stages
     assert {"cascade-3-c0.3", "cascade-12-c0.4", "cascade-3-s2", "cascade-24-s2-c0.3",
-            "sift+cascade-3-s2-c0.4"} <= set(cas)
+            "sift+cascade-3-s2-c0.4", "cascade-3-w0.7-c0.2", "sift+cascade-12-s2-w0.7-c0.2"
+            } <= set(cas)
     md = (tmp_path / "objects-sim.md").read_text()
     assert "Viola–Jones cascade, 3 neighbours, cut to the first 2 stages, the loop's rule: " \
            "colour distance ≤ 0.3" in md
+    assert "cut to the first 2 stages, the loop's rule: colour distance one way (the object " \
+           "filling 0.7 of the window) ≤ 0.2" in md
     trained = cas["cascade-3"]["training"]
     assert trained and all(1 <= t["stages"] <= 3 for t in trained.values())
     n_hits = lambda d: sum(int(v.split("/")[0]) for v in d["per_object_hits"].values())  # noqa: E731
