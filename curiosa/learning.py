@@ -213,17 +213,23 @@ def raw_cascade_windows(cascades: dict[int, cv2.CascadeClassifier],
 #: The loop's largest chromaticity distance between a cascade's window and its group
 #: (``ObjectLearner(cascade_max_colour=...)``), and the stages each learned cascade runs
 #: with (``ObjectLearner(cascade_stages=...)``; the memory keeps every stage trained).
-#: Until session 18: every stage and 0.6 (picked on a five-object simulator run), which at
+#: Until session 17: every stage and 0.6 (picked on a five-object simulator run), which at
 #: the loop's 3 neighbours fired on 1.6-1.8 % of the (frame, object) pairs of the
-#: 20-object simulator bench. Cut to 12 stages and within 0.3, three trainings (seeds 0
-#: and 1, largest groups; seed 0, linked groups) gave 38.3 / 42.2 / 39.4 % of the
+#: 20-object simulator bench. Cut to 12 stages and within 0.3 (symmetric distance, the
+#: first change of session 18), three trainings (seeds 0 and 1, largest groups; seed 0,
+#: linked groups) gave 38.3 / 42.2 / 39.4 % of the
 #: held-out views at 0.18 / 0.39 / 0.11 %, and SIFT or cascade 82.2 / 67.2 / 80.6 % at
 #: 0.46 / 0.96 / 0.41 % (every stage, 0.6: 83.3 / 69.4 / 83.3 % at 1.7 / 1.9 / 1.7 %);
 #: the thesis's cascade: 81.3 % at about 0.5 % (docs/objects.md, sessions 17-18).
-CASCADE_MAX_COLOUR = 0.3
+CASCADE_MAX_COLOUR = 0.2
 CASCADE_STAGES = 12
-#: ``ObjectLearner(cascade_colour_share=...)``: None, the symmetric colour distance.
-CASCADE_COLOUR_SHARE = None
+#: ``ObjectLearner(cascade_colour_share=...)``: the loop compares a window's colours with
+#: its group's one way (:func:`best_cascade_windows`' ``colour_share``), within
+#: :data:`CASCADE_MAX_COLOUR`. Chosen on seed 1 of the simulator bench, linked cascades,
+#: 12 stages, 3 neighbours: 64.4 % at 0.50 % (symmetric within 0.3: 49.4 % at 0.27 %);
+#: checked on seed 0: 45.6 % at 0.20 % and SIFT or cascade 84.4 % at 0.50 % (symmetric:
+#: 39.4 % at 0.11 %, 80.6 % at 0.41 %; docs/objects.md, session 18).
+CASCADE_COLOUR_SHARE = 0.7
 
 
 def _check_share(value, name: str) -> float | None:
@@ -426,18 +432,19 @@ class ObjectLearner:
     cascade_neighbours : int, default 3
         A cascade's window counts when more than this many raw windows group around it
         (OpenCV's ``minNeighbors``; :func:`best_cascade_windows`). Higher is stricter:
-        on the simulator (seed 0, 12 stages, colour within 0.3) 3 / 12 / 24 give 38.3 /
-        37.2 / 35.6 % detection at 0.18 / 0.11 / 0.09 % false positives
-        (docs/objects.md).
-    cascade_max_colour : float or None, default 0.3
+        on the simulator (seed 0, linked cascades, the default stages and colours) 3 /
+        12 / 24 give 45.6 / 45.6 / 43.9 % detection at 0.20 / 0.14 / 0.13 % false
+        positives (docs/objects.md).
+    cascade_max_colour : float or None, default 0.2
         Drop a cascade's window whose chromaticity histogram is farther than this from its
         group's (histogram-intersection distance in (0, 1], :data:`CASCADE_MAX_COLOUR`): a
         cascade sees grey levels only, so it fires on other objects of the object's
         shape; None (or 1) keeps every window, as the thesis does.
-    cascade_colour_share : float or None, default None
+    cascade_colour_share : float or None, default 0.7
         Compare a window's colours with its group's one way
         (:func:`best_cascade_windows`'s ``colour_share``, :data:`CASCADE_COLOUR_SHARE`):
-        the object may fill only this share of the window. None: the symmetric distance.
+        the object may fill only this share of the window. None: the symmetric distance
+        (with ``cascade_max_colour=0.3``, the session-17 rule).
     cascade_stages : int or None, default 12
         Run each cascade cut to its first this many stages
         (:func:`curiosa.detectors.cascade.truncate_cascade`, :data:`CASCADE_STAGES`); the

@@ -90,21 +90,22 @@ def learn_objects_command(
     cascade_neighbours: Annotated[int, typer.Option(
         help="--cascade: a cascade's window counts when more than this many raw windows "
         "group around it (OpenCV's minNeighbors). Higher is stricter: on the simulator "
-        "(the default stages and colours) 3 / 12 / 24 detect 38 / 37 / 36 % at 0.18 / "
-        "0.11 / 0.09 % false positives.")] = 3,
+        "(the default stages and colours) 3 / 12 / 24 detect 46 / 46 / 44 % at 0.20 / "
+        "0.14 / 0.13 % false positives.")] = 3,
     cascade_max_colour: Annotated[float, typer.Option(
         help="--cascade: drop a window whose colours are farther than this from its "
         "object's (chromaticity histogram distance, 0-1; 1 keeps every window, as the "
-        "thesis does). Until session 18: 0.6.")] = 0.3,
+        "thesis does). Until session 17: 0.6; session 18: 0.3 with the symmetric "
+        "distance.")] = 0.2,
     cascade_colour_share: Annotated[float, typer.Option(
         help="--cascade: compare a window's colours with its object's one way, as if the "
         "object filled only this share of the window (0-1; 0: the symmetric distance, "
-        "which counts the window's background against the object).")] = 0.0,
+        "which counts the window's background against the object).")] = 0.7,
     cascade_stages: Annotated[int, typer.Option(
         help="--cascade: run each cascade cut to its first this many stages (the memory "
         "keeps them all; 0: every stage trained, as the thesis). Fewer stages find more "
         "of the object and more clutter, which the colour filter then drops. Until "
-        "session 18: 0.")] = 12,
+        "session 17: 0.")] = 12,
     cascade_link: Annotated[bool, typer.Option(
         help="--cascade: train each cascade on the fragments of the groups linked to its "
         "own as well (their keypoint detectors find each other's fragments, colours "
@@ -190,9 +191,9 @@ def _frames_from_sim(n: int, photos: Path, seed: int, every: int,
 
 def _learn(mem, memory, images, video, camera, out, min_members, method, p, config, every,
            max_frames, budget_ms, quiet, cascade, sim=(None, None, 0, (320, 240)),
-           cascade_neighbours: int = 3, cascade_max_colour: float = 0.3,
+           cascade_neighbours: int = 3, cascade_max_colour: float = 0.2,
            cascade_stages: int | None = 12, perception_side: int | None = 320,
-           cascade_link: bool = True, cascade_colour_share: float | None = None) -> None:
+           cascade_link: bool = True, cascade_colour_share: float | None = 0.7) -> None:
     import cv2
     from tqdm import tqdm
 
