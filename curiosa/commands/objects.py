@@ -190,10 +190,11 @@ def _frames_from_sim(n: int, photos: Path, seed: int, every: int,
 
 
 def _learn(mem, memory, images, video, camera, out, min_members, method, p, config, every,
-           max_frames, budget_ms, quiet, cascade, sim=(None, None, 0, (320, 240)),
-           cascade_neighbours: int = 3, cascade_max_colour: float = 0.2,
-           cascade_stages: int | None = 12, perception_side: int | None = 320,
-           cascade_link: bool = True, cascade_colour_share: float | None = 0.7) -> None:
+           max_frames, budget_ms, quiet, cascade, sim, *, cascade_neighbours: int,
+           cascade_max_colour: float, cascade_stages: int | None,
+           perception_side: int | None, cascade_link: bool,
+           cascade_colour_share: float | None) -> None:
+    # no defaults here: the command's options are the one place that sets them
     import cv2
     from tqdm import tqdm
 
