@@ -41,7 +41,8 @@ from .memory import Memory
 
 __all__ = ["CascadeDetection", "LOOP_CASCADE_PARAMS", "ObjectLearner", "StepResult",
            "CASCADE_COLOUR_SHARE", "CASCADE_MAX_COLOUR", "CASCADE_STAGES",
-           "best_cascade_windows", "cascade_negatives", "check_cascade_params", "load_cascade",
+           "CASCADE_SIZE_RANGE", "best_cascade_windows", "cascade_colour_box", "cascade_negatives",
+           "cascade_window_sides", "check_cascade_params", "load_cascade",
            "other_object_groups", "raw_cascade_windows"]
 
 
@@ -190,8 +191,68 @@ class CascadeDetection:
 CASCADE_SCALE_STEP = 1.1
 
 
-def raw_cascade_windows(cascades: dict[int, cv2.CascadeClassifier],
-                        image: np.ndarray) -> dict[int, np.ndarray]:
+#: The window sides a cascade searches, as multiples of the smallest and largest window
+#: its training fragments filled (:func:`cascade_window_sides`;
+#: ``ObjectLearner(cascade_size_range=...)``). The camera sees an object at about the
+#: distances it learned it from, and ``detectMultiScale`` spends most of its time on the
+#: small windows of the full-size frame, which then need not be searched. On the
+#: simulator bench (20 linked cascades, 12 stages, 640 x 480 frames, the loop's one-way
+#: colours; docs/objects.md, session 19), (0.5, 2) cost 5.0 / 5.2x less per frame than
+#: every size (seeds 1 / 0) and found 62.8 / 46.7 % of the held-out views at 0.43 / 0.16 %
+#: false positives, against 63.9 / 45.6 % at 0.50 / 0.20 %; (0.67, 1.5): 9.6x less,
+#: 61.1 / 45.0 % at 0.48 / 0.13 %.
+CASCADE_SIZE_RANGE = (0.5, 2.0)
+
+
+def cascade_window_sides(bboxes: Iterable[tuple[int, int, int, int]],
+                         size_range: tuple[float, float] = CASCADE_SIZE_RANGE,
+                         margin: float = 0.08) -> tuple[int, int]:
+    """The smallest and largest window side a cascade searches for its object.
+
+    Parameters
+    ----------
+    bboxes : iterable of (x, y, w, h)
+        The bounding boxes of the fragments the cascade learned from, in frame pixels.
+    size_range : (float, float), default :data:`CASCADE_SIZE_RANGE`
+        ``(low, high)`` with ``0 < low <= 1 <= high``: multiples of the smallest and the
+        largest window those fragments filled; ``high`` may be ``inf`` (no upper limit).
+    margin : float, default 0.08
+        The free margin of the cascade's window on each side (the trainer's ``margin``):
+        a fragment whose larger side is ``s`` fills a window of side ``s / (1 - 2
+        margin)``.
+
+    Returns
+    -------
+    (int, int)
+        ``(smallest, largest)`` window side in pixels, for ``detectMultiScale``'s
+        ``minSize`` and ``maxSize``; ``largest`` is 0 when unlimited.
+    """
+    lo, hi = _check_size_range(size_range)
+    sides = [max(int(b[2]), int(b[3])) for b in bboxes]
+    if not sides:
+        raise ParameterError("cascade_window_sides needs at least one fragment bounding box")
+    fill = 1.0 - 2.0 * float(margin)
+    if not 0.0 < fill <= 1.0:
+        raise ParameterError(f"margin must be in [0, 0.5), got {margin!r}")
+    smallest = int(lo * min(sides) / fill)
+    largest = 0 if np.isinf(hi) else int(np.ceil(hi * max(sides) / fill))
+    return smallest, largest
+
+
+def _check_size_range(value, name: str = "size_range") -> tuple[float, float]:
+    """``value`` as a (low, high) pair with 0 < low <= 1 <= high, else a ParameterError."""
+    try:
+        lo, hi = (float(v) for v in value)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{name} must be a pair (low, high), got {value!r}") from None
+    if not (0.0 < lo <= 1.0 <= hi):
+        raise ParameterError(f"{name} must have 0 < low <= 1 <= high, got {value!r}")
+    return lo, hi
+
+
+def raw_cascade_windows(cascades: dict[int, cv2.CascadeClassifier], image: np.ndarray,
+                        sides: dict[int, tuple[int, int]] | None = None
+                        ) -> dict[int, np.ndarray]:
     """Every window each cascade accepts in a frame, before grouping.
 
     Parameters
@@ -199,6 +260,10 @@ def raw_cascade_windows(cascades: dict[int, cv2.CascadeClassifier],
     cascades : dict of int to cv2.CascadeClassifier
         The cascades, by group id.
     image : (H, W, 3) RGB or (H, W) grey uint8 array
+    sides : dict of int to (int, int), optional
+        The smallest and largest window side to search per group id
+        (:func:`cascade_window_sides`; largest 0: unlimited). Groups not in it, or
+        None: every size.
 
     Returns
     -------
@@ -206,8 +271,12 @@ def raw_cascade_windows(cascades: dict[int, cv2.CascadeClassifier],
         ``(x, y, w, h)`` windows per group id.
     """
     g = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY) if image.ndim == 3 else image
-    return {gid: np.asarray(cc.detectMultiScale(g, CASCADE_SCALE_STEP, 0)).reshape(-1, 4)
-            for gid, cc in cascades.items()}
+    out = {}
+    for gid, cc in cascades.items():
+        lo, hi = (sides or {}).get(gid, (0, 0))
+        out[gid] = np.asarray(cc.detectMultiScale(g, CASCADE_SCALE_STEP, 0, minSize=(lo, lo),
+                                                  maxSize=(hi, hi))).reshape(-1, 4)
+    return out
 
 
 #: The loop's largest chromaticity distance between a cascade's window and its group
@@ -244,6 +313,38 @@ def _check_share(value, name: str) -> float | None:
 #: group's: the free margin the cascade was trained with (``margin`` 0.08 of the object on
 #: each side) and a little more, so that the window's centre stands for the object.
 CASCADE_COLOUR_INSET = 0.1
+def cascade_colour_box(bbox: tuple[int, int, int, int], aspect: float | None = None,
+                       margin: float = 0.08) -> tuple[int, int, int, int]:
+    """The part of a cascade's window whose colours stand for the object.
+
+    Parameters
+    ----------
+    bbox : (x, y, w, h)
+        The cascade's window.
+    aspect : float, optional
+        The object's width over height (its group's fragments' median): the box the
+        object fills in the window, as the cascade trainer placed it (centred, its
+        larger side filling ``1 - 2 * margin`` of the window). None: the window without
+        :data:`CASCADE_COLOUR_INSET` of each side.
+    margin : float, default 0.08
+        The cascade trainer's free margin on each side of the object's larger side.
+
+    Returns
+    -------
+    (x, y, w, h)
+        Integer box, at least 1 x 1, inside the window.
+    """
+    x, y, w, h = (int(v) for v in bbox)
+    if aspect is None:
+        dx, dy = int(w * CASCADE_COLOUR_INSET), int(h * CASCADE_COLOUR_INSET)
+        return x + dx, y + dy, max(w - 2 * dx, 1), max(h - 2 * dy, 1)
+    fill = 1.0 - 2.0 * margin
+    if aspect * h >= w:  # the object's width fills the window's
+        ow, oh = w * fill, w * fill / aspect
+    else:
+        ow, oh = h * fill * aspect, h * fill
+    ow, oh = max(int(round(ow)), 1), max(int(round(oh)), 1)
+    return x + (w - ow) // 2, y + (h - oh) // 2, ow, oh
 
 
 def best_cascade_windows(raw: dict[int, np.ndarray], min_neighbours: int = 3,
@@ -251,7 +352,8 @@ def best_cascade_windows(raw: dict[int, np.ndarray], min_neighbours: int = 3,
                          image: np.ndarray | None = None,
                          chroma: dict[int, np.ndarray] | None = None,
                          max_colour_distance: float | None = None,
-                         colour_share: float | None = None
+                         colour_share: float | None = None,
+                         aspects: dict[int, float] | None = None
                          ) -> list[CascadeDetection]:
     """The detections of a frame's cascades: the rule of the learning loop and of
     ``bench objects --group-cascades``.
@@ -289,6 +391,10 @@ def best_cascade_windows(raw: dict[int, np.ndarray], min_neighbours: int = 3,
         ``s`` of the window (the rest is background, whose colours then cost nothing).
         None: the symmetric intersection distance, under which a window the object
         fills by 60 % is at least 0.4 from its group even when the colours agree.
+    aspects : dict of int to float, optional
+        Each group's width over height: compare the colours over the box its object
+        fills in the window (:func:`cascade_colour_box`), not the whole window; a group
+        not in it (or None): the window without its margin.
 
     Returns
     -------
@@ -318,9 +424,8 @@ def best_cascade_windows(raw: dict[int, np.ndarray], min_neighbours: int = 3,
         if d.label not in chroma:
             return 1.0
         if d.label not in dist:
-            x, y, w, h = d.bbox
-            dx, dy = int(w * CASCADE_COLOUR_INSET), int(h * CASCADE_COLOUR_INSET)
-            crop = image[max(y + dy, 0) : y + h - dy, max(x + dx, 0) : x + w - dx]
+            x, y, w, h = cascade_colour_box(d.bbox, (aspects or {}).get(d.label))
+            crop = image[max(y, 0) : y + h, max(x, 0) : x + w]
             if not crop.size:
                 dist[d.label] = 1.0
             else:
@@ -467,6 +572,20 @@ class ObjectLearner:
         object's largest group found 42.2 % at 0.39 % (12 stages, colour within 0.3, 3
         neighbours); on seed 0, whose groups link less, 39.4 % at 0.11 % against 38.3 %
         at 0.18 %. False: each cascade learns from its own group only.
+    cascade_object_box : bool, default True
+        Compare a window's colours with its group's over the box the object fills in
+        the window (:func:`cascade_colour_box` with the median shape of the fragments
+        the cascade learned from), not over the window without its margin: a long object
+        fills a small share of its square window. On the simulator bench (seeds 1 / 0,
+        linked cascades, the other defaults; docs/objects.md, session 19) the cascades
+        found 67.8 / 52.2 % of the held-out views at 0.48 / 0.16 % false positives,
+        against 62.8 / 46.7 % at 0.43 / 0.16 % over the window. False: the window
+        without :data:`CASCADE_COLOUR_INSET` of each side.
+    cascade_size_range : (float, float) or None, default (0.5, 2)
+        Search each cascade's windows only between these multiples of the smallest and
+        largest window its training fragments filled (:func:`cascade_window_sides`,
+        :data:`CASCADE_SIZE_RANGE`), the fragments of its linked groups included. None:
+        every size, as the thesis (and this loop until session 19).
     keypoints_first : bool, default True
         Drop a cascade's window centred inside the outline of another group's keypoint
         detection in the same frame (:func:`keypoints_hold_places`).
@@ -488,6 +607,12 @@ class ObjectLearner:
         The cascades of the learned objects, by group id (empty unless ``cascade``).
     trained_at : dict of int to int
         Members of each group when its detector was last trained.
+    cascade_sides_ : dict of int to (int, int)
+        The smallest and largest window side each cascade searches
+        (``cascade_size_range``), by group id.
+    cascade_aspects_ : dict of int to float
+        The median width over height of the fragments each cascade learned from
+        (``cascade_object_box``), by group id.
     links_ : dict of int to set of int
         The groups linked to each group, both ways (found with ``cascade=True`` and
         ``cascade_link=True``, read back from the memory either way).
@@ -502,6 +627,8 @@ class ObjectLearner:
                  cascade_colour_share: float | None = CASCADE_COLOUR_SHARE,
                  cascade_stages: int | None = CASCADE_STAGES,
                  cascade_link: bool = True,
+                 cascade_size_range: tuple[float, float] | None = CASCADE_SIZE_RANGE,
+                 cascade_object_box: bool = True,
                  keypoints_first: bool = True,
                  threads: int = 2, perception_side: int | None = PERCEPTION_SIDE) -> None:
         if min_members < 1:
@@ -523,6 +650,10 @@ class ObjectLearner:
         self.cascade_colour_share = _check_share(cascade_colour_share, "cascade_colour_share")
         self.cascade_stages = check_int(cascade_stages, "cascade_stages", 1, optional=True)
         self.cascade_link = bool(cascade_link)
+        self.cascade_size_range = (None if cascade_size_range is None
+                                   else _check_size_range(cascade_size_range,
+                                                          "cascade_size_range"))
+        self.cascade_object_box = bool(cascade_object_box)
         self.keypoints_first = bool(keypoints_first)
         self.cascade_params = (check_cascade_params(cascade_params) if self.cascade
                                else {**LOOP_CASCADE_PARAMS, **(cascade_params or {})})
@@ -531,7 +662,8 @@ class ObjectLearner:
         # cascade only: recent frames with every fragment painted black (unlabelled frames
         # may show any object; only what was cut out can be removed)
         self._background: deque = deque(maxlen=CASCADE_OTHER_FRAMES)
-        self._new_cascades: dict[int, str] = {}  # trained in this step, loaded after it
+        # trained in this step (XML, the groups it learned from), loaded after it
+        self._new_cascades: dict[int, tuple[str, set[int]]] = {}
         self.trained_at: dict[int, int] = {}
         self.links_: dict[int, set[int]] = {}
         for row in memory.detectors(self.kind):
@@ -539,15 +671,19 @@ class ObjectLearner:
             self.trained_at[row["group_id"]] = row["n_members"]
             self._add_links(row["group_id"], (row["meta"] or {}).get("links", ()))
         self.cascades: dict[int, cv2.CascadeClassifier] = {}
+        self.cascade_sides_: dict[int, tuple[int, int]] = {}
+        self.cascade_aspects_: dict[int, float] = {}
         if self.cascade:
             for row in memory.detectors(CASCADE_KIND):
+                gid = row["group_id"]
                 try:
-                    self.cascades[row["group_id"]] = self._load_cascade(row["data"])
+                    self.cascades[gid] = self._load_cascade(row["data"])
                 except ParameterError:
                     raise ParameterError(
-                        f"{memory.path}: the stored cascade of group {row['group_id']} "
+                        f"{memory.path}: the stored cascade of group {gid} "
                         "cannot be read by OpenCV"
                     ) from None
+                self._set_shape(gid, {gid, *(row["meta"] or {}).get("linked_groups", ())})
 
     def _load_cascade(self, xml: str | bytes) -> cv2.CascadeClassifier:
         """A stored cascade as this learner runs it (``cascade_stages``)."""
@@ -556,6 +692,24 @@ class ObjectLearner:
 
             xml = truncate_cascade(xml, self.cascade_stages)
         return load_cascade(xml)
+
+    def _set_shape(self, group_id: int, groups: Iterable[int]) -> None:
+        """The window sides group ``group_id``'s cascade searches and its object's shape:
+        those of the fragments of ``groups``, the groups it learned from."""
+        self.cascade_sides_.pop(group_id, None)
+        self.cascade_aspects_.pop(group_id, None)
+        grouper = self.memory.grouper
+        known = {g.id for g in grouper.groups_}
+        boxes = [m.bbox for h in groups if h in known for m in grouper.group(h).members
+                 if m.bbox is not None]
+        if not boxes:
+            return
+        if self.cascade_size_range is not None:
+            self.cascade_sides_[group_id] = cascade_window_sides(
+                boxes, self.cascade_size_range, self.cascade_params.get("margin", 0.08))
+        if self.cascade_object_box:
+            self.cascade_aspects_[group_id] = float(np.median(
+                [max(int(b[2]), 1) / max(int(b[3]), 1) for b in boxes]))
 
     def _due(self) -> list[int]:
         out = []
@@ -646,7 +800,7 @@ class ObjectLearner:
                 "negative_images": trainer.n_negative_images_,
                 "positives": len(pairs), "linked_groups": sorted(linked - {group_id})}
         self.memory.put_detector(group_id, CASCADE_KIND, xml.encode(), len(pairs), meta)
-        self._new_cascades[group_id] = xml
+        self._new_cascades[group_id] = (xml, linked)
         return True
 
     def detect_cascades(self, image: np.ndarray) -> list[CascadeDetection]:
@@ -660,10 +814,11 @@ class ObjectLearner:
         grouper = self.memory.grouper
         chroma = {gid: grouper.group(gid).chroma for gid in self.cascades}
         colour = image.ndim == 3
-        return best_cascade_windows(raw_cascade_windows(self.cascades, image),
-                                    self.cascade_neighbours, image=image, chroma=chroma,
+        raw = raw_cascade_windows(self.cascades, image, self.cascade_sides_)
+        return best_cascade_windows(raw, self.cascade_neighbours, image=image, chroma=chroma,
                                     max_colour_distance=self.cascade_max_colour if colour
-                                    else None, colour_share=self.cascade_colour_share)
+                                    else None, colour_share=self.cascade_colour_share,
+                                    aspects=self.cascade_aspects_)
 
     def step(self, image: np.ndarray, image_id: str, source: str | None = None) -> StepResult:
         """Process one frame (detect, extract, group, learn) as one memory step."""
@@ -713,8 +868,9 @@ class ObjectLearner:
             self.trained_at[m.label] = len(self.memory.grouper.group(m.label))
             if m.templates:
                 self.detector.add(m)
-        for gid, xml in self._new_cascades.items():
+        for gid, (xml, linked) in self._new_cascades.items():
             self.cascades[gid] = self._load_cascade(xml)
+            self._set_shape(gid, linked)
         t3 = time.perf_counter()
         return StepResult(image_id, len(frags), gids, dets, [m.label for m in new_models],
                           (t1 - t0) * 1000, (t2 - t1) * 1000, (t3 - t2) * 1000, cdets)

@@ -440,21 +440,28 @@ CASCADE_STAGE_POINTS = (12, 16)
 #: cut cascades): ``best_cascade_windows(colour_share=s, max_colour_distance=d)``, the
 #: object filling only ``s`` of its window (session 18, chosen on seed 1).
 CASCADE_SHARE_POINTS = ((0.7, 0.2),)
+#: The loop's rule (its stage count, these one-way colours) is also run with each cascade
+#: searching only windows of :data:`curiosa.learning.CASCADE_SIZE_RANGE` times the sizes
+#: its fragments filled, in a timed pass of its own (variant
+#: ``s<n>-w<s>-c<d>-r<low>x<high>``), and so with the colours compared over the box the
+#: object fills in the window (``...-o``, :func:`curiosa.learning.cascade_colour_box`;
+#: the loop's default since session 19).
 
 
-def _variant_rule(variant: str) -> tuple[bool, float | None, float | None]:
+def _variant_rule(variant: str) -> tuple[bool, float | None, float | None, bool]:
     """(settle a shared place by colour, largest colour distance or None, one-way colour
-    share or None) of a variant of the cascades' rule: ``""``, ``"no-filter"``,
-    ``"by-neighbours"``, or ``[s<n>-][w<s>-]c<d>`` and ``s<n>``."""
+    share or None, colours over the object's box) of a variant of the cascades' rule:
+    ``""``, ``"no-filter"``, ``"by-neighbours"``, or ``[s<n>-][w<s>-]c<d>[-r<a>x<b>][-o]``
+    and ``s<n>``. ``r<a>x<b>`` (window sizes) changes the raw windows, not the rule."""
     if variant == "by-neighbours":
-        return False, None, None
+        return False, None, None, False
     if variant == "no-filter":
-        return True, None, None
+        return True, None, None, False
     parts = variant.split("-")
     colours = [float(p[1:]) for p in parts if p.startswith("c")]
     shares = [float(p[1:]) for p in parts if p.startswith("w")]
     return (True, colours[0] if colours else CASCADE_COLOUR_MAX,
-            shares[0] if shares else None)
+            shares[0] if shares else None, "o" in parts)
 
 
 #: Which detector groups get a cascade: every one, as in the learning loop; each
@@ -527,12 +534,15 @@ def _linked_groups(grouper, big: dict[int, int], detector: KeypointDetector
 
 
 def _cascade_detections(cascades: dict, tests, chroma: dict, neighbours=CASCADE_NEIGHBOURS,
-                        variants=CASCADE_VARIANTS):
+                        variants=CASCADE_VARIANTS, sides: dict | None = None,
+                        aspects: dict | None = None):
     """The cascade detections per test frame (:func:`curiosa.learning.best_cascade_windows`)
     for every neighbour threshold and variant (:data:`CASCADE_VARIANTS`): keys ``(k,
-    variant)``. ``chroma``: {gid: chromaticity histogram}. Returns the detections per key
-    and test, and the ms per frame of all cascades and the loop's rule (the first
-    variant at the first threshold)."""
+    variant)``. ``chroma``: {gid: chromaticity histogram}; ``sides``: the window sides
+    each cascade searches (:func:`curiosa.learning.raw_cascade_windows`); ``aspects``:
+    each group's shape, for the variants ending in ``-o``. Returns the
+    detections per key and test, and the ms per frame of all cascades and the loop's
+    rule (the first variant at the first threshold)."""
     from .learning import best_cascade_windows, raw_cascade_windows
 
     keys = [(k, v) for v in variants for k in neighbours]
@@ -540,13 +550,14 @@ def _cascade_detections(cascades: dict, tests, chroma: dict, neighbours=CASCADE_
     ms = []
     for s, _target in tests:
         t0 = time.perf_counter()  # all cascades and the rule of keys[0]
-        raw = raw_cascade_windows(cascades, s.image)
+        raw = raw_cascade_windows(cascades, s.image, sides)
         for i, (k, v) in enumerate(keys):
-            by_colour, max_colour, share = _variant_rule(v)
+            by_colour, max_colour, share, box = _variant_rule(v)
             colour = dict(image=s.image, chroma=chroma) if by_colour else {}
             out[(k, v)].append(best_cascade_windows(raw, k, **colour,
                                                     max_colour_distance=max_colour,
-                                                    colour_share=share))
+                                                    colour_share=share,
+                                                    aspects=aspects if box else None))
             if i == 0:
                 ms.append((time.perf_counter() - t0) * 1000.0)
     return out, ms
@@ -568,7 +579,7 @@ def _cascade_measures(grouper, big, learn_scenes, tests, learned, params, keypoi
     :data:`CASCADE_COLOUR_POINTS` and the stage counts of :data:`CASCADE_STAGE_POINTS`)
     come from the same trained cascades."""
     from .detectors.cascade import truncate_cascade
-    from .learning import load_cascade
+    from .learning import CASCADE_SIZE_RANGE, CASCADE_STAGES, cascade_window_sides, load_cascade
 
     t0 = time.perf_counter()
     if groups == "largest":
@@ -601,6 +612,21 @@ def _cascade_measures(grouper, big, learn_scenes, tests, learned, params, keypoi
         for (k, v), d in per_n.items():
             key = (k, f"s{n}-{v}" if v else f"s{n}")
             per_k[key], ms_of[key] = d, ms_n
+    # the loop's rule, each cascade searching only the window sizes of its fragments,
+    # colours over the window or over the box its object fills there
+    n, (lo, hi) = CASCADE_STAGES, CASCADE_SIZE_RANGE
+    cut = {g: load_cascade(truncate_cascade(x, n)) for g, x in xmls.items()}
+    boxes = {g: [m.bbox for m in grouper.group(g).members] for g in cut}
+    sides = {g: cascade_window_sides(b, CASCADE_SIZE_RANGE, params.get("margin", 0.08))
+             for g, b in boxes.items()}
+    aspects = {g: float(np.median([bw / max(bh, 1) for _x, _y, bw, bh in b]))
+               for g, b in boxes.items()}
+    per_r, ms_r = _cascade_detections(cut, tests, chroma=chroma, variants=tuple(
+        f"w{s}-c{c}-r{lo:g}x{hi:g}{o}" for s, c in CASCADE_SHARE_POINTS for o in ("", "-o")),
+        sides=sides, aspects=aspects)
+    for (k, v), d in per_r.items():
+        key = (k, f"s{n}-{v}")
+        per_k[key], ms_of[key] = d, ms_r
     res: dict = {}
     for (k, variant), dets in per_k.items():
         r = _evaluate(None, gid_obj, tests, learned, detections=dets, times=ms_of[(k, variant)])
@@ -1337,9 +1363,13 @@ def _variant_text(variant: str) -> str:
         return fixed[variant]
     stages = [p[1:] for p in variant.split("-") if p.startswith("s")]
     cut = f", cut to the first {stages[0]} stages" if stages else ""
-    _by, colour, share = _variant_rule(variant)
+    _by, colour, share, box = _variant_rule(variant)
     way = f" one way (the object filling {share} of the window)" if share else ""
-    return f"{cut}, the loop's rule: colour distance{way} ≤ {colour}"
+    sizes = [p[1:].split("x") for p in variant.split("-") if p.startswith("r")]
+    size = (f", windows of {sizes[0][0]}-{sizes[0][1]} times its fragments' sizes"
+            if sizes else "")
+    over = ", colours over the object's box in the window" if box else ""
+    return f"{cut}, the loop's rule: colour distance{way} ≤ {colour}{size}{over}"
 
 
 def _cascade_rows(f: dict, o: dict) -> list[str]:
@@ -1361,6 +1391,12 @@ def _cascade_rows(f: dict, o: dict) -> list[str]:
                     f"{od.get('detection_pct', '–')} [{od.get(key, '–')}] |")
         rows.append(f"| {what}: false positives (% of image x object pairs) | 0.5 | "
                     f"{fd['false_positive_pct']} | {od.get('false_positive_pct', '–')} |")
+        if (name.startswith("cascade") and k == str(CASCADE_NEIGHBOURS[0])
+                and any(p.startswith("r") for p in variant.split("-"))):
+            rows.append(f"| cascades, {at}: ms per frame (all cascades, mean / p95) | – | "
+                        f"{fd['ms_per_frame_mean']} / {fd['ms_per_frame_p95']} | "
+                        f"{od.get('ms_per_frame_mean', '–')} / "
+                        f"{od.get('ms_per_frame_p95', '–')} |")
         if name.startswith("cascade") and k == str(CASCADE_NEIGHBOURS[0]) and not variant:
             rows.append(f"| cascades ({fd.get('cascade_groups', 'largest')} groups: "
                         f"{len(fd['training'])}): training s, sum over cascades / ms per "

@@ -15,6 +15,8 @@ from curiosa.errors import ParameterError
 from curiosa.learning import (
     ObjectLearner,
     best_cascade_windows,
+    cascade_colour_box,
+    cascade_window_sides,
     load_cascade,
     raw_cascade_windows,
     write_gallery,
@@ -106,6 +108,12 @@ def test_cli_images_then_continue(tmp_path, frames):
     assert p.returncode == 0, p.stderr
     assert "3 new frame(s) (7 already in memory)" in p.stdout
     assert "2 object detector(s)" in p.stdout
+    # the cascade options reach the learner (nothing new to learn from here)
+    p = run("learn-objects", "--images", str(folder), "--memory", str(mem), "--out",
+            str(gallery), "--min-members", "3", "-q", "--cascade", "--cascade-size-range",
+            "0", "--no-cascade-object-box")
+    assert p.returncode == 0, p.stderr
+    assert "(10 already in memory)" in p.stdout
     with Memory(mem) as m:
         assert m.n_steps == 10
 
@@ -144,6 +152,10 @@ def test_cli_errors(tmp_path):
     p = run("learn-objects", "--images", str(tmp_path), "--memory", str(tmp_path / "c.mem"),
             "--cascade", "--cascade-colour-share", "1.2")
     assert p.returncode == 2 and "--cascade-colour-share must be in [0, 1]" in p.stderr
+    for bad in ("2,3", "0.5", "half,2"):
+        p = run("learn-objects", "--images", str(tmp_path), "--memory",
+                str(tmp_path / "c.mem"), "--cascade", "--cascade-size-range", bad)
+        assert p.returncode == 2 and "--cascade-size-range must be LOW,HIGH" in p.stderr
     assert not (tmp_path / "c.mem").exists()  # refused before anything is written
     assert "objects" in run("bench", "--help").stdout
 
@@ -194,6 +206,22 @@ def test_cascades_learned_in_the_loop_find_a_held_out_view(tmp_path, frames):
             assert any(o["group_id"] == gid for o in obs)
             assert all(o["neighbours"] > learner.cascade_neighbours for o in obs)
         full = raw_cascade_windows(learner.cascades, _plain_view(1, 60, seed=4).image)
+        # each cascade searches only windows about its fragments' sizes: exactly those
+        # of every size whose side lies in that range
+        sides = learner.cascade_sides_
+        assert set(sides) == set(learner.cascades)
+        limited = raw_cascade_windows(learner.cascades, _plain_view(1, 60, seed=4).image,
+                                      sides)
+        for gid, (lo, hi) in sides.items():
+            boxes = [m.bbox for m in mem.grouper.group(gid).members]
+            assert (lo, hi) == cascade_window_sides(boxes)
+            assert 24 < lo < hi
+            assert {tuple(b) for b in limited[gid]} == {
+                tuple(b) for b in full[gid] if lo <= b[2] <= hi}
+        assert sum(len(v) for v in limited.values()) < sum(len(v) for v in full.values())
+    with Memory(path) as mem:
+        every = ObjectLearner(mem, min_members=3, cascade=True, cascade_size_range=None)
+        assert every.cascade_sides_ == {} and set(every.cascades) >= {g1, g19}
     # reopened with the cascades cut to their first stage: they accept every window the
     # whole cascades accept, and more; the memory still holds every stage
     with Memory(path) as mem:
@@ -283,6 +311,32 @@ def test_colour_share_forgives_the_background_around_an_object():
             keep({1: on_red}, colour_share=bad)
 
 
+def test_colours_over_the_box_a_long_object_fills_in_its_window():
+    from curiosa.grouping import describe_crop
+
+    rng = np.random.default_rng(0)
+    frame = np.clip(rng.normal(128, 6, (240, 320, 3)), 0, 255).astype(np.uint8)
+    # a red bar three times as wide as high, in the square window a cascade finds it
+    # with: its width fills 84 % of the window, its height 28 %
+    frame[124:141, 105:155] = (200, 30, 30)
+    red = describe_crop(frame[124:141, 105:155]).chroma
+    on_red = _windows(100, 102, 60, 8, 0)
+    keep = lambda **kw: best_cascade_windows(  # noqa: E731
+        {1: on_red}, image=frame, chroma={1: red}, max_colour_distance=0.2,
+        colour_share=0.7, **kw)
+    assert keep() == []  # the window without its margin is mostly grey
+    (d,) = keep(aspects={1: 50 / 17})
+    assert d.label == 1
+    # a group of another shape (a standing bar) looks at the grey above and below
+    assert keep(aspects={1: 17 / 50}) == []
+    assert keep(aspects={2: 50 / 17}) == []  # no shape for this group: the window
+    # the box: centred, the larger side filling 1 - 2 * margin of the window
+    assert cascade_colour_box((100, 100, 60, 60), 3.0) == (105, 121, 50, 17)
+    assert cascade_colour_box((100, 100, 60, 60), 1 / 3) == (121, 105, 17, 50)
+    assert cascade_colour_box((100, 100, 60, 60)) == (106, 106, 48, 48)
+    assert cascade_colour_box((0, 0, 50, 50), 1000.0)[3] == 1
+
+
 def test_cascade_errors_name_the_problem(tmp_path, frames):
     with Memory(tmp_path / "e.mem") as mem:
         with pytest.raises(ParameterError, match="cascade_params"):
@@ -297,6 +351,18 @@ def test_cascade_errors_name_the_problem(tmp_path, frames):
                 ObjectLearner(mem, cascade=True, cascade_max_colour=bad)
             with pytest.raises(ParameterError, match="cascade_colour_share"):
                 ObjectLearner(mem, cascade=True, cascade_colour_share=bad)
+        for bad in ((0.0, 2.0), (1.2, 2.0), (0.5, 0.9), (0.5,), "ab", 3):
+            with pytest.raises(ParameterError, match="cascade_size_range"):
+                ObjectLearner(mem, cascade=True, cascade_size_range=bad)
+            with pytest.raises(ParameterError, match="size_range"):
+                cascade_window_sides([(0, 0, 10, 20)], bad)
+        with pytest.raises(ParameterError, match="at least one fragment"):
+            cascade_window_sides([])
+        with pytest.raises(ParameterError, match="margin"):
+            cascade_window_sides([(0, 0, 10, 20)], margin=0.5)
+        # the windows a fragment 20 px high fills, at margin 0.08: 23.8 px
+        assert cascade_window_sides([(0, 0, 10, 20), (5, 5, 40, 30)], (0.5, 2.0)) == (11, 96)
+        assert cascade_window_sides([(0, 0, 10, 20)], (1, float("inf"))) == (23, 0)
         learner = ObjectLearner(mem, min_members=1)
         learner.step(frames[0][1], frames[0][0])
         gid = _group_of(mem, frames[0][0])
@@ -350,6 +416,12 @@ def test_linked_cascades_learn_from_every_group_of_their_object(tmp_path):
         assert reopened.linked_set(first) == {first, second}
         kp = {d["group_id"]: d["meta"] for d in mem.detectors("keypoints-sift")}
         assert kp[second]["links"] == [first]
+        # the second group's cascade searches the sizes of both groups' fragments
+        grouper = mem.grouper
+        assert reopened.cascade_sides_[second] == cascade_window_sides(
+            [m.bbox for g in (first, second) for m in grouper.group(g).members])
+        assert reopened.cascade_sides_[first] == cascade_window_sides(
+            [m.bbox for m in grouper.group(first).members])
     with Memory(tmp_path / "False.mem") as mem:
         assert ObjectLearner(mem, min_members=3, cascade=True).links_ == {}
     # links read back but not wanted: the cascades retrained now (both groups grew by

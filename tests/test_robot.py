@@ -208,6 +208,15 @@ def test_sim_bench_end_to_end(tmp_path, monkeypatch):
            "colour distance ≤ 0.3" in md
     assert "cut to the first 2 stages, the loop's rule: colour distance one way (the object " \
            "filling 0.7 of the window) ≤ 0.2" in md
+    # the loop's rule with each cascade searching its fragments' window sizes only, the
+    # colours over the window or over the box its object fills there, in its own pass
+    sized = "s12-w0.7-c0.2-r0.5x2"
+    assert {f"cascade-3-{sized}", f"cascade-3-{sized}-o", f"sift+cascade-12-{sized}-o"
+            } <= set(cas)
+    assert cas[f"cascade-3-{sized}-o"]["ms_per_frame_mean"] > 0
+    assert "windows of 0.5-2 times its fragments' sizes, colours over the object's box " \
+           "in the window" in md
+    assert "ms per frame (all cascades, mean / p95)" in md
     trained = cas["cascade-3"]["training"]
     assert trained and all(1 <= t["stages"] <= 3 for t in trained.values())
     n_hits = lambda d: sum(int(v.split("/")[0]) for v in d["per_object_hits"].values())  # noqa: E731

@@ -110,6 +110,15 @@ def learn_objects_command(
         help="--cascade: train each cascade on the fragments of the groups linked to its "
         "own as well (their keypoint detectors find each other's fragments, colours "
         "close): one object's views often fall into several groups.")] = True,
+    cascade_size_range: Annotated[str, typer.Option(
+        help="--cascade: search each cascade's windows only between LOW and HIGH times "
+        "the sizes of the fragments it learned from, as LOW,HIGH (HIGH may be inf); 0: "
+        "every size, as the thesis and this loop until session 19 (5x slower per "
+        "frame).")] = "0.5,2",
+    cascade_object_box: Annotated[bool, typer.Option(
+        help="--cascade: compare a window's colours over the box its object fills there "
+        "(the shape of the fragments its cascade learned from), not the whole "
+        "window.")] = True,
     perception_side: Annotated[int, typer.Option(
         help="Extract and group on the frame shrunk to this long side (the thesis's "
         "320x240); the detectors learn from and search the full frame. 0: everything at "
@@ -154,6 +163,7 @@ def learn_objects_command(
     if not 0.0 <= cascade_colour_share <= 1.0:
         raise ParameterError(
             f"--cascade-colour-share must be in [0, 1], got {cascade_colour_share}")
+    size_range = _size_range(cascade_size_range)
     mem = Memory(memory)  # first: a foreign or damaged file is refused before any work
     try:
         if config is None:
@@ -162,9 +172,26 @@ def learn_objects_command(
                every, max_frames, budget_ms, quiet, cascade, (sim, sim_photos, seed, frame),
                cascade_neighbours=cascade_neighbours, cascade_max_colour=cascade_max_colour,
                cascade_stages=cascade_stages or None, perception_side=perception_side or None,
-               cascade_link=cascade_link, cascade_colour_share=cascade_colour_share or None)
+               cascade_link=cascade_link, cascade_colour_share=cascade_colour_share or None,
+               cascade_size_range=size_range, cascade_object_box=cascade_object_box)
     finally:
         mem.close()
+
+
+def _size_range(text: str) -> tuple[float, float] | None:
+    """``--cascade-size-range``: "LOW,HIGH" as a pair, "0" as None."""
+    from ..errors import ParameterError
+
+    if text.strip() == "0":
+        return None
+    try:
+        lo, hi = (float(v) for v in text.split(","))
+    except ValueError:
+        lo = hi = float("nan")
+    if not 0.0 < lo <= 1.0 <= hi:
+        raise ParameterError("--cascade-size-range must be LOW,HIGH with 0 < LOW <= 1 <= "
+                             f"HIGH (e.g. 0.5,2), or 0 for every size; got {text!r}")
+    return lo, hi
 
 
 def _frames_from_sim(n: int, photos: Path, seed: int, every: int,
@@ -193,7 +220,9 @@ def _learn(mem, memory, images, video, camera, out, min_members, method, p, conf
            max_frames, budget_ms, quiet, cascade, sim, *, cascade_neighbours: int,
            cascade_max_colour: float, cascade_stages: int | None,
            perception_side: int | None, cascade_link: bool,
-           cascade_colour_share: float | None) -> None:
+           cascade_colour_share: float | None,
+           cascade_size_range: tuple[float, float] | None,
+           cascade_object_box: bool) -> None:
     # no defaults here: the command's options are the one place that sets them
     import cv2
     from tqdm import tqdm
@@ -233,6 +262,8 @@ def _learn(mem, memory, images, video, camera, out, min_members, method, p, conf
                             cascade_max_colour=cascade_max_colour,
                             cascade_stages=cascade_stages, cascade_link=cascade_link,
                             cascade_colour_share=cascade_colour_share,
+                            cascade_size_range=cascade_size_range,
+                            cascade_object_box=cascade_object_box,
                             perception_side=perception_side)
     done = skipped = n_det = 0
     bar = tqdm(total=total, desc="learning", unit="frame", disable=quiet)
