@@ -42,7 +42,7 @@ from .memory import Memory
 __all__ = ["CascadeDetection", "LOOP_CASCADE_PARAMS", "ObjectLearner", "StepResult",
            "CASCADE_COLOUR_SHARE", "CASCADE_MAX_COLOUR", "CASCADE_STAGES",
            "CASCADE_SIZE_RANGE", "best_cascade_windows", "cascade_colour_box", "cascade_negatives",
-           "cascade_window_sides", "check_cascade_params", "load_cascade",
+           "cascade_window_sides", "check_cascade_params", "fragment_aspect", "load_cascade",
            "other_object_groups", "raw_cascade_windows"]
 
 
@@ -313,6 +313,17 @@ def _check_share(value, name: str) -> float | None:
 #: group's: the free margin the cascade was trained with (``margin`` 0.08 of the object on
 #: each side) and a little more, so that the window's centre stands for the object.
 CASCADE_COLOUR_INSET = 0.1
+
+
+def fragment_aspect(bboxes: Iterable[tuple[int, int, int, int]]) -> float:
+    """The median width over height of fragments' ``(x, y, w, h)`` bounding boxes: the
+    shape :func:`cascade_colour_box` expects of their object."""
+    ratios = [max(int(b[2]), 1) / max(int(b[3]), 1) for b in bboxes]
+    if not ratios:
+        raise ParameterError("fragment_aspect needs at least one fragment bounding box")
+    return float(np.median(ratios))
+
+
 def cascade_colour_box(bbox: tuple[int, int, int, int], aspect: float | None = None,
                        margin: float = 0.08) -> tuple[int, int, int, int]:
     """The part of a cascade's window whose colours stand for the object.
@@ -708,8 +719,7 @@ class ObjectLearner:
             self.cascade_sides_[group_id] = cascade_window_sides(
                 boxes, self.cascade_size_range, self.cascade_params.get("margin", 0.08))
         if self.cascade_object_box:
-            self.cascade_aspects_[group_id] = float(np.median(
-                [max(int(b[2]), 1) / max(int(b[3]), 1) for b in boxes]))
+            self.cascade_aspects_[group_id] = fragment_aspect(boxes)
 
     def _due(self) -> list[int]:
         out = []
@@ -805,8 +815,10 @@ class ObjectLearner:
 
     def detect_cascades(self, image: np.ndarray) -> list[CascadeDetection]:
         """Run every learned cascade over a frame (``cv2.CascadeClassifier``, scale step
-        1.1) and keep, by :func:`best_cascade_windows`, each object's strongest window
-        with more than ``cascade_neighbours`` neighbours; where two objects claim one
+        1.1, the window sides of :attr:`cascade_sides_`) and keep, by
+        :func:`best_cascade_windows`, each object's strongest window with more than
+        ``cascade_neighbours`` neighbours whose colours (over the object's box,
+        :attr:`cascade_aspects_`) are close to its group's; where two objects claim one
         place, the one whose group's colours the window matches better keeps it."""
         if not self.cascades:
             return []

@@ -84,6 +84,7 @@ import json
 import math
 import os
 import platform
+import re
 import time
 from collections import Counter
 from pathlib import Path
@@ -440,12 +441,11 @@ CASCADE_STAGE_POINTS = (12, 16)
 #: cut cascades): ``best_cascade_windows(colour_share=s, max_colour_distance=d)``, the
 #: object filling only ``s`` of its window (session 18, chosen on seed 1).
 CASCADE_SHARE_POINTS = ((0.7, 0.2),)
-#: The loop's rule (its stage count, these one-way colours) is also run with each cascade
-#: searching only windows of :data:`curiosa.learning.CASCADE_SIZE_RANGE` times the sizes
-#: its fragments filled, in a timed pass of its own (variant
-#: ``s<n>-w<s>-c<d>-r<low>x<high>``), and so with the colours compared over the box the
-#: object fills in the window (``...-o``, :func:`curiosa.learning.cascade_colour_box`;
-#: the loop's default since session 19).
+# The loop's rule (its stage count, these one-way colours) is also run with each cascade
+# searching only windows of curiosa.learning.CASCADE_SIZE_RANGE times the sizes its
+# fragments filled, in a timed pass of its own (variant ``s<n>-w<s>-c<d>-r<low>x<high>``),
+# and so with the colours compared over the box the object fills in the window (``...-o``,
+# curiosa.learning.cascade_colour_box; the loop's default since session 19).
 
 
 def _variant_rule(variant: str) -> tuple[bool, float | None, float | None, bool]:
@@ -579,7 +579,13 @@ def _cascade_measures(grouper, big, learn_scenes, tests, learned, params, keypoi
     :data:`CASCADE_COLOUR_POINTS` and the stage counts of :data:`CASCADE_STAGE_POINTS`)
     come from the same trained cascades."""
     from .detectors.cascade import truncate_cascade
-    from .learning import CASCADE_SIZE_RANGE, CASCADE_STAGES, cascade_window_sides, load_cascade
+    from .learning import (
+        CASCADE_SIZE_RANGE,
+        CASCADE_STAGES,
+        cascade_window_sides,
+        fragment_aspect,
+        load_cascade,
+    )
 
     t0 = time.perf_counter()
     if groups == "largest":
@@ -619,8 +625,7 @@ def _cascade_measures(grouper, big, learn_scenes, tests, learned, params, keypoi
     boxes = {g: [m.bbox for m in grouper.group(g).members] for g in cut}
     sides = {g: cascade_window_sides(b, CASCADE_SIZE_RANGE, params.get("margin", 0.08))
              for g, b in boxes.items()}
-    aspects = {g: float(np.median([bw / max(bh, 1) for _x, _y, bw, bh in b]))
-               for g, b in boxes.items()}
+    aspects = {g: fragment_aspect(b) for g, b in boxes.items()}
     per_r, ms_r = _cascade_detections(cut, tests, chroma=chroma, variants=tuple(
         f"w{s}-c{c}-r{lo:g}x{hi:g}{o}" for s, c in CASCADE_SHARE_POINTS for o in ("", "-o")),
         sides=sides, aspects=aspects)
@@ -1392,7 +1397,8 @@ def _cascade_rows(f: dict, o: dict) -> list[str]:
         rows.append(f"| {what}: false positives (% of image x object pairs) | 0.5 | "
                     f"{fd['false_positive_pct']} | {od.get('false_positive_pct', '–')} |")
         if (name.startswith("cascade") and k == str(CASCADE_NEIGHBOURS[0])
-                and any(p.startswith("r") for p in variant.split("-"))):
+                and (re.fullmatch(r"s\d+", variant)
+                     or any(p.startswith("r") for p in variant.split("-")))):
             rows.append(f"| cascades, {at}: ms per frame (all cascades, mean / p95) | – | "
                         f"{fd['ms_per_frame_mean']} / {fd['ms_per_frame_p95']} | "
                         f"{od.get('ms_per_frame_mean', '–')} / "

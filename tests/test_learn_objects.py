@@ -17,6 +17,7 @@ from curiosa.learning import (
     best_cascade_windows,
     cascade_colour_box,
     cascade_window_sides,
+    fragment_aspect,
     load_cascade,
     raw_cascade_windows,
     write_gallery,
@@ -335,6 +336,9 @@ def test_colours_over_the_box_a_long_object_fills_in_its_window():
     assert cascade_colour_box((100, 100, 60, 60), 1 / 3) == (121, 105, 17, 50)
     assert cascade_colour_box((100, 100, 60, 60)) == (106, 106, 48, 48)
     assert cascade_colour_box((0, 0, 50, 50), 1000.0)[3] == 1
+    assert fragment_aspect([(0, 0, 50, 17), (9, 9, 30, 10), (0, 0, 10, 50)]) == 50 / 17
+    with pytest.raises(ParameterError, match="at least one fragment"):
+        fragment_aspect([])
 
 
 def test_cascade_errors_name_the_problem(tmp_path, frames):
