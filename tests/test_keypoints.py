@@ -944,3 +944,22 @@ def test_exclude_searches_as_if_an_object_had_never_been_learned(strategy):
     assert [d.label for d in det.detect(crop, exclude=[0])] == [1]
     assert det.detect(crop, exclude=[0, 1]) == []  # the truck is not the mug
     det.close()
+
+
+def test_a_detector_rebuilt_from_the_same_templates_finds_the_same():
+    # FLANN's randomised kd-trees draw from OpenCV's RNG: the index is built seeded, so
+    # whatever drew from that RNG before, the same templates give the same detections
+    import cv2
+
+    frames = [scene(o, a, d, bg, seed=10 * a + bg).image for o in OBJ_IDS
+              for a in (10, 30, 60) for d in (None, 16 if o != 16 else 1) for bg in (0, 1)]
+    found = []
+    for other_draws in (1, 12345):
+        det = _trained("sift")
+        cv2.setRNGSeed(other_draws)
+        cv2.randu(np.zeros(100, np.float32), 0, 1)
+        found.append([sorted((d.label, d.inliers, d.bbox) for d in det.detect(f))
+                      for f in frames])
+        det.close()
+    assert found[0] == found[1]
+    assert sum(len(f) for f in found[0]) >= len(frames) // 2
