@@ -75,7 +75,8 @@ SIFT_LAYERS = 2
 # "lite" takes SIFT's values (its 64-d descriptors are L2-normalised like SIFT's).
 DEFAULT_RATIO = {"sift": 0.95, "orb": 0.8, "lite": 0.95}
 #: Seed of OpenCV's RNG when FLANN's index is built (``KeypointDetector`` sets it in the
-#: building thread, :meth:`KeypointDetector.detect`'s first call after templates change).
+#: building thread, :meth:`KeypointDetector.detect`'s first call after templates change;
+#: later OpenCV draws of that thread start from it too).
 FLANN_SEED = 0
 #: RANSAC inliers needed by default: ORB's binary descriptors collide more often, so
 #: four chance inliers through clutter are common (1.3 % false positives in
@@ -2033,10 +2034,10 @@ class KeypointDetector:
                     "key_size": 24,
                     "multi_probe_level": 0,
                 }  # LSH for binary descriptors
-            # the randomised kd-trees draw from this thread's OpenCV RNG: a fixed seed
-            # gives the same templates the same trees, so that a detector rebuilt from
-            # them finds what it found before (unseeded, SIFT's detection on the
-            # simulator bench varied by about 2 points from run to run)
+            # the randomised kd-trees (and LSH tables) draw from this thread's OpenCV
+            # RNG: a fixed seed gives the same templates the same index, so that a
+            # detector rebuilt from them finds what it found before (unseeded, SIFT's
+            # detection on the simulator bench varied by about 2 points between runs)
             cv2.setRNGSeed(FLANN_SEED)
             self._index = cv2.flann_Index(self._idx_data, params)
         self._idx_obj = np.concatenate(obj)
