@@ -390,6 +390,8 @@ def best_cascade_windows(raw: dict[int, np.ndarray], min_neighbours: int = 3,
         OpenCV's ``minNeighbors``: higher is stricter.
     sizes : dict of int to (float, float), optional
         Keep only windows whose side is within ``(smallest, largest)`` for that group.
+        The same windows, found faster: :func:`raw_cascade_windows`' ``sides``, which
+        does not search the other sizes at all (the learning loop's way).
     image : (H, W, 3) uint8 RGB array, optional
         The frame, to settle two cascades claiming one place by colour.
     chroma : dict of int to (bins, bins) array, optional
