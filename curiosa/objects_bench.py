@@ -40,11 +40,13 @@ Measures
   negative test scenes. The detection rate is over all learned objects (an object without
   a detector misses all its views) and, in brackets, over those with a detector.
 * **Cascade detection** (thesis 81.3 %, ``cascades=True``, full pipeline only): a
-  Viola–Jones cascade for every detector group, as the learning loop trains them
-  (``cascade_groups="all"``), for each learned object's largest group (``"largest"``),
-  or for each learned object's largest set of linked groups (``"linked"``: groups whose
-  SIFT detectors fire on each other's fragments and whose colours are close,
-  :func:`curiosa.grouping.link_groups`, merged into one) (positives: the group's
+  Viola–Jones cascade for every detector group, as the learning loop trained them until
+  session 18 (``cascade_groups="all"``), for each learned object's largest group
+  (``"largest"``), for each learned object's largest set of linked groups (``"linked"``:
+  groups whose SIFT detectors fire on each other's fragments and whose colours are close,
+  :func:`curiosa.grouping.link_groups`, merged into one), or for every set of linked
+  groups (``"sets"``: the loop's rule since, where each group's cascade also learns from
+  the groups linked to it; no labels involved) (positives: the group's
   fragments; negatives: their source frames with the fragment painted black, other
   learning frames with everything cut from them painted black, and fragments of the
   groups of other colours). Per test frame the learning loop's rule
@@ -467,8 +469,9 @@ def _variant_rule(variant: str) -> tuple[bool, float | None, float | None, bool]
 #: Which detector groups get a cascade: every one, as in the learning loop; each
 #: learned object's largest (the bench's choice until session 9; it needs the labels); or
 #: each learned object's largest set of linked groups (:func:`_linked_groups`; the choice
-#: of one set per object needs the labels, the linking does not).
-CASCADE_GROUPS = ("all", "largest", "linked")
+#: of one set per object needs the labels, the linking does not); or every set of linked
+#: groups (the learning loop's rule: no labels at all).
+CASCADE_GROUPS = ("all", "largest", "linked", "sets")
 
 
 class _MergedGroups:
@@ -486,14 +489,17 @@ class _MergedGroups:
         return self._by_id[gid]
 
 
-def _linked_groups(grouper, big: dict[int, int], detector: KeypointDetector
-                   ) -> tuple[_MergedGroups, dict[int, int], dict]:
+def _linked_groups(grouper, big: dict[int, int], detector: KeypointDetector,
+                   every_set: bool = False) -> tuple[_MergedGroups, dict[int, int], dict]:
     """Each learned object's largest set of linked detector groups, merged into one group
     (:func:`curiosa.grouping.link_groups` over the detector groups, ``detector`` holding
     their keypoint models). A set's object is the one most of its fragments show (by the
     groups' majority labels); each object gets the set with the most of its fragments,
     which takes the id of that object's largest group in it (so the cascade's label
-    names the object, as the keypoint detections' labels do).
+    names the object, as the keypoint detections' labels do). ``every_set``: every set is
+    merged and kept, each under the id of its object's largest group in it (the learning
+    loop's rule, where an object's views that fall into unlinked groups get cascades of
+    their own).
     Returns the groups with the chosen sets merged, ``{merged id: object}`` and a report
     (fragments per object in its largest group and in its set; sets holding groups of
     several objects)."""
@@ -506,15 +512,19 @@ def _linked_groups(grouper, big: dict[int, int], detector: KeypointDetector
         detector.exclusive = exclusive
     size = {g: len(grouper.group(g)) for g in big}
     best: dict[int, tuple[int, list[int]]] = {}  # object -> (its fragments, set)
+    kept: list[tuple[int, list[int]]] = []  # (object, set) of every set merged
     for c in comps:
         per_obj = Counter()
         for g in c:
             per_obj[big[g]] += size[g]
         obj, n = per_obj.most_common(1)[0]
+        kept.append((obj, c))
         if n > best.get(obj, (0, []))[0]:
             best[obj] = (n, c)
+    if not every_set:
+        kept = [(obj, c) for obj, (_n, c) in sorted(best.items())]
     merged, parts, chosen = [], [], {}
-    for obj, (_n, c) in sorted(best.items()):
+    for obj, c in kept:
         rep = max((g for g in c if big[g] == obj), key=lambda g: (size[g], -g))
         merged.append(merge_groups([grouper.group(g) for g in c], rep))
         parts.append(c)
@@ -595,10 +605,11 @@ def _cascade_measures(grouper, big, learn_scenes, tests, learned, params, keypoi
                 largest[obj] = gid
         big = {gid: obj for obj, gid in largest.items()}
     links = None
-    if groups == "linked":
+    if groups in ("linked", "sets"):
         if detector is None:
-            raise ParameterError("cascade_groups='linked' needs the keypoint detector")
-        grouper, big, links = _linked_groups(grouper, big, detector)
+            raise ParameterError(f"cascade_groups={groups!r} needs the keypoint detector")
+        grouper, big, links = _linked_groups(grouper, big, detector,
+                                             every_set=groups == "sets")
     cascades, report, xmls = _group_cascades(grouper, big, learn_scenes, params, progress,
                                              workers=workers, scheduler=scheduler)
     train_s = time.perf_counter() - t0

@@ -218,3 +218,26 @@ def test_the_bench_merges_each_objects_linked_groups_into_one():
     assert report["sets_of_several_objects"] == 1
     assert chosen[0] == OBJ_IDS[0] and report["fragments_per_object"][str(OBJ_IDS[0])][
         "linked_set"] == 3
+
+
+def test_the_bench_keeps_every_linked_set_for_the_loops_rule():
+    """``every_set``: an object whose groups did not link keeps a cascade per set, each
+    named by its own largest group; without it only the object's largest set is kept."""
+    from curiosa.detectors.keypoints import KeypointDetector
+    from curiosa.objects_bench import _linked_groups
+
+    grouper = FragmentGrouper()
+    det = KeypointDetector("sift", budget_ms=None)
+    for g in _split_views():
+        for m in g.members:
+            grouper.restore_member(g.id, m)
+        if g.id < 4:  # the third object's halves get no detector: nothing links them
+            det.fit_object(g.id, [m.crop for m in g.members], [m.mask for m in g.members])
+    big = {2 * k + half: o for k, o in enumerate(OBJ_IDS) for half in (0, 1)}
+    _m, chosen, _r = _linked_groups(grouper, big, det)
+    assert chosen == {0: OBJ_IDS[0], 2: OBJ_IDS[1], 4: OBJ_IDS[2]}
+    merged, every, report = _linked_groups(grouper, big, det, every_set=True)
+    assert every == {0: OBJ_IDS[0], 2: OBJ_IDS[1], 4: OBJ_IDS[2], 5: OBJ_IDS[2]}
+    assert sorted(g.id for g in merged.groups_) == [0, 2, 4, 5]
+    assert [len(merged.group(g)) for g in (0, 2, 4, 5)] == [5, 5, 3, 2]
+    assert report["linked_sets"] == 4 and report["sets_of_several_objects"] == 0

@@ -260,9 +260,11 @@ def test_sim_bench_end_to_end(tmp_path, monkeypatch):
                           cascade_groups="biggest")
 
 
-def test_sim_bench_cascades_of_linked_groups(tmp_path, monkeypatch):
+@pytest.mark.parametrize("groups", ["linked", "sets"])
+def test_sim_bench_cascades_of_linked_groups(tmp_path, monkeypatch, groups):
     """`bench objects --group-cascades --cascade-groups linked`: each learned object's
-    linked detector groups merged, one cascade per object, and the links reported."""
+    linked detector groups merged, one cascade per object, and the links reported;
+    `sets`: one cascade for every set of linked groups (the learning loop's rule)."""
     from curiosa import objects_bench
     from curiosa.objects_bench import run_objects_bench
 
@@ -270,20 +272,22 @@ def test_sim_bench_cascades_of_linked_groups(tmp_path, monkeypatch):
     monkeypatch.setattr(objects_bench, "CASCADE_COLOUR_POINTS", ())
     r = run_objects_bench(coil=None, backgrounds=[FIXTURES / "saliency_mini"], n_objects=2,
                           seed=0, out=tmp_path, n_negatives=4, methods=("sift",),
-                          progress=False, world="sim", cascades=True, cascade_groups="linked",
+                          progress=False, world="sim", cascades=True, cascade_groups=groups,
                           cascade_params={"n_positives": 80, "n_stages": 3})
     full = r["full"]
     cas = full["cascades"]["cascade-3"]
     links = cas["links"]
     per = links["fragments_per_object"]
-    # one cascade per learned object with a detector group, labelled by one of its groups
-    assert len(cas["training"]) == len(per) == full["grouping"]["objects_with_detector_group"]
+    # linked: one cascade per learned object with a detector group, labelled by one of its
+    # groups; sets: one per set, every detector group in exactly one
+    n_objects = full["grouping"]["objects_with_detector_group"]
+    assert len(per) == n_objects and links["linked_sets"] >= n_objects
+    assert len(cas["training"]) == (n_objects if groups == "linked" else links["linked_sets"])
     assert all(v["linked_set"] >= v["largest_group"] >= 5 and v["groups"] >= 1
                for v in per.values())
-    assert links["linked_sets"] >= len(per)
-    assert r["protocol"]["cascade_groups"] == "linked"
+    assert r["protocol"]["cascade_groups"] == groups
     md = (tmp_path / "objects-sim.md").read_text()
-    assert "linked sets of detector groups" in md and "--cascade-groups linked" in md
+    assert "linked sets of detector groups" in md and f"--cascade-groups {groups}" in md
 
 
 def test_sim_bench_learns_from_more_views_per_object():

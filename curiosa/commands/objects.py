@@ -337,10 +337,11 @@ def bench_objects_command(
         "frame.")] = "320x240",
     cascade_groups: Annotated[
         str,
-        typer.Option(help="With --group-cascades: 'all' detector groups, as the learning "
-                     "loop trains them, each learned object's 'largest' group, or each "
-                     "learned object's largest set of 'linked' groups (groups whose SIFT "
-                     "detectors fire on each other's fragments, colours close), merged."),
+        typer.Option(help="With --group-cascades: 'all' detector groups, each learned "
+                     "object's 'largest' group, each learned object's largest set of "
+                     "'linked' groups (groups whose SIFT detectors fire on each other's "
+                     "fragments, colours close), merged, or every such set ('sets', as "
+                     "the learning loop trains them)."),
     ] = "all",
     workers: Annotated[int | None, typer.Option(
         help="Local dask worker processes that train the cascades (default: one per "
