@@ -397,8 +397,7 @@ def _group_cascades(grouper, big: dict[int, int], learn_scenes, params: dict,
             img[y : y + h, x : x + w] = 0
         return img
 
-    jobs = []
-    for gid in sorted(big):
+    def job(gid: int) -> tuple:
         g = grouper.group(gid)
         rest = [i for i in scenes if i not in g.image_ids]
         pick = (np.linspace(0, len(rest) - 1, min(other_frames, len(rest))).astype(int)
@@ -408,12 +407,16 @@ def _group_cascades(grouper, big: dict[int, int], learn_scenes, params: dict,
             [blacked(rest[i], cut.get(rest[i], [])) for i in pick], g, grouper.groups_,
             lambda h: [m.crop for m in h.members[:CASCADE_GROUP_FRAGMENTS]],
             max_distance=grouper.t_chroma)
-        jobs.append((gid, [m.crop for m in g.members], [m.mask for m in g.members],
-                     negatives, kw))
-    trained = parallel_map(_train_group_cascade, jobs, workers=workers, scheduler=scheduler,
-                           desc="training cascades", progress=progress, scatter=True)
+        return gid, [m.crop for m in g.members], [m.mask for m in g.members], negatives, kw
+
+    # each job's negatives (up to ~150 MB of 640 x 480 frames) are made just before it is
+    # sent: all 53 of a seed's sets at once took 17.6 GB and were killed for memory
+    gids = sorted(big)
+    trained = parallel_map(_train_group_cascade, gids, workers=workers, scheduler=scheduler,
+                           desc="training cascades", progress=progress, scatter=True,
+                           prepare=job)
     cascades, report, xmls = {}, {}, {}
-    for (gid, *_), (xml, rep) in zip(jobs, trained, strict=True):
+    for gid, (xml, rep) in zip(gids, trained, strict=True):
         cascades[gid] = load_cascade(xml)
         report[gid] = rep
         xmls[gid] = xml

@@ -14,6 +14,8 @@ import os
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any, TypeVar
 
+from .errors import ParameterError
+
 T = TypeVar("T")
 R = TypeVar("R")
 
@@ -60,7 +62,7 @@ def dask_client(workers: int | None = None, scheduler: str | None = None) -> Ite
 
 def parallel_map(
     fn: Callable[[T], R],
-    items: Sequence[T],
+    items: Sequence[Any],
     *,
     workers: int | None = None,
     scheduler: str | None = None,
@@ -68,6 +70,8 @@ def parallel_map(
     desc: str = "working",
     progress: bool = True,
     scatter: bool = False,
+    prepare: Callable[[Any], T] | None = None,
+    in_flight: int | None = None,
 ) -> list[R]:
     """``[fn(x) for x in items]``, computed on a dask cluster, results in input order.
 
@@ -91,31 +95,69 @@ def parallel_map(
     scatter : bool
         Send the items to the workers first (``Client.scatter``), for large items
         (arrays) that should not travel inside the task graph.
+    prepare : callable, optional
+        ``fn(prepare(x))`` instead of ``fn(x)``: ``prepare`` runs in this process, just
+        before its task is sent, so that large arguments (built from small ``items``)
+        exist only for the tasks in flight, not all at once.
+    in_flight : int, optional
+        Most tasks sent and not yet finished. Default: all of them, or with ``prepare``
+        two per worker thread of the cluster.
     """
+    if in_flight is not None and in_flight < 1:
+        raise ParameterError(f"in_flight must be >= 1, got {in_flight}")
     if client is None and not (scheduler is None and workers == 0):
         with dask_client(workers, scheduler) as own:
             return parallel_map(fn, items, client=own, desc=desc, progress=progress,
-                                scatter=scatter)
+                                scatter=scatter, prepare=prepare, in_flight=in_flight)
     from tqdm import tqdm
 
+    made = prepare or (lambda x: x)
     bar = tqdm(total=len(items), desc=desc, unit="item", disable=not progress)
     try:
         if client is None:
             out = []
             for x in items:
-                out.append(fn(x))
+                out.append(fn(made(x)))
                 bar.update(1)
             return out
         from distributed import as_completed
 
-        args = client.scatter(list(items)) if scatter else list(items)
-        futures = client.map(fn, args, pure=False)
-        index = {f.key: i for i, f in enumerate(futures)}
-        results: list[Any] = [None] * len(items)
-        for fut in as_completed(futures):
-            results[index[fut.key]] = fut.result()
+        if prepare is None and in_flight is None:
+            args = client.scatter(list(items)) if scatter else list(items)
+            futures = client.map(fn, args, pure=False)
+            index = {f.key: i for i, f in enumerate(futures)}
+            results: list[Any] = [None] * len(items)
+            for fut in as_completed(futures):
+                results[index[fut.key]] = fut.result()
+                bar.update(1)
+                fut.release()
+            return results
+        limit = in_flight or max(1, 2 * sum(client.nthreads().values()))
+        todo = iter(enumerate(items))
+        sent: dict[str, tuple[int, Any]] = {}  # task key -> (index, scattered argument)
+        done = as_completed()
+
+        def send() -> None:
+            for i, x in todo:
+                arg = made(x)
+                if scatter:  # in a list: a tuple would be scattered element by element
+                    arg = client.scatter([arg])[0]
+                fut = client.submit(fn, arg, pure=False)
+                sent[fut.key] = (i, arg if scatter else None)
+                done.add(fut)
+                return
+
+        for _ in range(limit):
+            send()
+        results = [None] * len(items)
+        for fut in done:
+            i, arg = sent.pop(fut.key)
+            results[i] = fut.result()
             bar.update(1)
             fut.release()
+            if arg is not None:
+                arg.release()
+            send()
         return results
     finally:
         bar.close()

@@ -213,3 +213,35 @@ def test_parallel_map_scatters_large_items_and_keeps_their_order():
     with dask_client(1) as client:
         got = parallel_map(np.sum, items, client=client, scatter=True, progress=False)
     assert got == [float(np.sum(a)) for a in items]
+
+
+def test_parallel_map_prepares_each_item_just_before_sending_it():
+    """``prepare`` builds each task's large argument in this process only when a slot of
+    ``in_flight`` is free: never all at once (the cascade bench's negatives)."""
+    import time
+
+    from curiosa.parallel import dask_client, parallel_map
+
+    def _sum_and_finish(item):  # local: pickled by value, for the worker process
+        time.sleep(0.3)
+        return float(np.sum(item[1])), time.time()
+
+    made = {}
+
+    def prepare(i):
+        made[i] = time.time()
+        return i, np.full((300, 400), float(i))  # 1 MB: scattered, not in the graph
+
+    with dask_client(1) as client:
+        got = parallel_map(_sum_and_finish, list(range(5)), client=client, scatter=True,
+                           progress=False, prepare=prepare, in_flight=2)
+    assert [v for v, _t in got] == [120000.0 * i for i in range(5)]
+    finished = sorted(t for _v, t in got)
+    # items 2.. were made only after an earlier task had finished, one per free slot
+    assert all(made[i] >= finished[i - 2] for i in range(2, 5))
+    assert made[1] < finished[0]  # the first two were sent together
+    # in this process too, and the limit is checked
+    assert [v for v, _t in parallel_map(_sum_and_finish, [3], workers=0, progress=False,
+                                        prepare=prepare)] == [360000.0]
+    with pytest.raises(ParameterError, match="in_flight"):
+        parallel_map(_sum_and_finish, [1], workers=0, prepare=prepare, in_flight=0)
