@@ -122,17 +122,9 @@ def parallel_map(
             return out
         from distributed import as_completed
 
-        if prepare is None and in_flight is None:
-            args = client.scatter(list(items)) if scatter else list(items)
-            futures = client.map(fn, args, pure=False)
-            index = {f.key: i for i, f in enumerate(futures)}
-            results: list[Any] = [None] * len(items)
-            for fut in as_completed(futures):
-                results[index[fut.key]] = fut.result()
-                bar.update(1)
-                fut.release()
-            return results
-        limit = in_flight or max(1, 2 * sum(client.nthreads().values()))
+        # everything at once unless arguments are made per task (then two per thread)
+        limit = in_flight or (len(items) if prepare is None
+                              else max(1, 2 * sum(client.nthreads().values())))
         todo = iter(enumerate(items))
         sent: dict[str, tuple[int, Any]] = {}  # task key -> (index, scattered argument)
         done = as_completed()
@@ -149,7 +141,7 @@ def parallel_map(
 
         for _ in range(limit):
             send()
-        results = [None] * len(items)
+        results: list[Any] = [None] * len(items)
         for fut in done:
             i, arg = sent.pop(fut.key)
             results[i] = fut.result()

@@ -209,7 +209,10 @@ def test_parallel_map_scatters_large_items_and_keeps_their_order():
     from curiosa.parallel import dask_client, parallel_map
 
     rng = np.random.default_rng(0)
-    items = [rng.random((300, 400)) for _ in range(5)]  # 1 MB each: scattered, not in the graph
+    # 1 MB each: scattered, not in the graph. Whole numbers, so that every summation order
+    # gives the same float: a scattered array may arrive unaligned, and numpy's SIMD sum
+    # then rounds differently in the last digit.
+    items = [rng.integers(0, 1000, (300, 400)).astype(float) for _ in range(5)]
     with dask_client(1) as client:
         got = parallel_map(np.sum, items, client=client, scatter=True, progress=False)
     assert got == [float(np.sum(a)) for a in items]
