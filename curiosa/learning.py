@@ -16,7 +16,8 @@ For every frame:
    whenever the group has grown by the factor ``retrain_growth`` since the last training.
    With ``cascade_link=True`` a cascade also learns from the groups linked to its own
    (:func:`curiosa.grouping.link_groups`' rule: the keypoint detectors find each other's
-   fragments and the colours are close): one object's views split over several groups.
+   fragments and the colours are close): one object's views split over several groups,
+   and each set of linked groups has one cascade, under its largest group.
 
 Steps 2–4 of one frame and the detections of step 1 are one transaction of the
 long-term memory (:meth:`curiosa.memory.Memory.step`).
@@ -33,7 +34,13 @@ import cv2
 import numpy as np
 
 from ._validate import check_int
-from .detectors.keypoints import Detection, KeypointDetector, ObjectModel, train_object
+from .detectors.keypoints import (
+    Detection,
+    KeypointDetector,
+    ObjectModel,
+    points_in_polygon,
+    train_object,
+)
 from .errors import ParameterError
 from .extraction import PERCEPTION_SIDE
 from .grouping import chroma_distance, describe_crop, group_links
@@ -483,14 +490,13 @@ def keypoints_hold_places(cascade_dets: list[CascadeDetection],
     keypoint_dets : list of curiosa.detectors.keypoints.Detection
         With ``outline`` (4, 2) in frame coordinates.
     """
-    from .detectors.keypoints import _inside
-
     if not keypoint_dets:
         return list(cascade_dets)
     kept = []
     for c in cascade_dets:
         centre = np.asarray([c.center], dtype=float)
-        if any(k.label != c.label and bool(_inside(centre, np.asarray(k.outline, float))[0])
+        if any(k.label != c.label
+               and bool(points_in_polygon(centre, np.asarray(k.outline, float))[0])
                for k in keypoint_dets):
             continue
         kept.append(c)
@@ -579,7 +585,14 @@ class ObjectLearner:
         negatives either. A group's links are looked for when its keypoint detector is
         (re)trained, against the detectors trained before it, and kept in the memory
         with that detector (the cascade's ``linked_groups`` and ``positives`` in its
-        stored meta). On the simulator bench one cascade per object's linked groups
+        stored meta). Each set of linked groups then has one cascade, stored under its
+        largest group (:meth:`cascade_owner`) and retrained when any of its groups is
+        due; the cascades its other groups had are dropped (until session 21 every
+        group had its own, trained on its set's fragments: on the simulator's seed 0, 89
+        cascades where one per set needs 53, each costing detection time). On the
+        simulator bench a cascade for every set (``--cascade-groups sets``) found 76.7 /
+        82.8 % of seeds 0 / 1's held-out views at 0.50 / 0.48 % false positives
+        (session 20, the other defaults). One cascade per object's linked groups
         (``curiosa bench objects --cascade-groups linked``, docs/objects.md, session 18)
         found 49.4 % of seed 1's held-out views at 0.27 % false positives where one per
         object's largest group found 42.2 % at 0.39 % (12 stages, colour within 0.3, 3
@@ -617,7 +630,8 @@ class ObjectLearner:
     detector : KeypointDetector
         The keypoint detectors of the learned objects.
     cascades : dict of int to cv2.CascadeClassifier
-        The cascades of the learned objects, by group id (empty unless ``cascade``).
+        The cascades of the learned objects, by the group they are stored under (each
+        set's :meth:`cascade_owner`; empty unless ``cascade``).
     trained_at : dict of int to int
         Members of each group when its detector was last trained.
     cascade_sides_ : dict of int to (int, int)
@@ -677,6 +691,7 @@ class ObjectLearner:
         self._background: deque = deque(maxlen=CASCADE_OTHER_FRAMES)
         # trained in this step (XML, the groups it learned from), loaded after it
         self._new_cascades: dict[int, tuple[str, set[int]]] = {}
+        self._dropped_cascades: set[int] = set()  # in this step: joined another's set
         self.trained_at: dict[int, int] = {}
         self.links_: dict[int, set[int]] = {}
         for row in memory.detectors(self.kind):
@@ -735,7 +750,14 @@ class ObjectLearner:
         return out
 
     def train_group(self, group_id: int) -> ObjectModel:
-        """(Re)train and store the detector of one group (inside the current step)."""
+        """(Re)train and store the detector of one group, and with ``cascade=True`` the
+        cascade of its set (:meth:`cascade_set`), inside the current step."""
+        model = self._train_keypoints(group_id)
+        if self.cascade:
+            self._train_cascade(self.cascade_set(group_id))
+        return model
+
+    def _train_keypoints(self, group_id: int) -> ObjectModel:
         pairs = self.memory.fragment_images(group_id)
         model = train_object(group_id, [c for c, _ in pairs], [m for _, m in pairs],
                              method=self.method, max_templates=self.max_templates)
@@ -745,8 +767,6 @@ class ObjectLearner:
         if self.links_.get(group_id):  # kept even when this learner does not link
             meta["links"] = sorted(self.links_[group_id])
         self.memory.put_detector(group_id, self.kind, model.to_bytes(), len(pairs), meta)
-        if self.cascade:
-            self._train_cascade(group_id, pairs)
         return model
 
     def _find_links(self, group_id: int, crops: list[np.ndarray]) -> list[int]:
@@ -780,6 +800,17 @@ class ObjectLearner:
                     todo.append(b)
         return out
 
+    def cascade_set(self, group_id: int) -> set[int]:
+        """The groups whose fragments the cascade of ``group_id``'s object learns from:
+        its :meth:`linked_set` (only itself with ``cascade_link=False``)."""
+        return self.linked_set(group_id) if self.cascade_link else {int(group_id)}
+
+    def cascade_owner(self, groups: Iterable[int]) -> int:
+        """The group a set's cascade is stored under and its detections are labelled
+        with: the set's largest group (the smallest id among equals)."""
+        grouper = self.memory.grouper
+        return max(groups, key=lambda g: (len(grouper.group(g)), -g))
+
     def _cascade_negatives(self, group_id: int, linked: set[int]) -> list[np.ndarray]:
         # the recent frames are kept in RAM only, so there are none after a restart;
         # the other objects' fragments come from the memory. Measured in
@@ -795,13 +826,16 @@ class ObjectLearner:
                 h.id, limit=CASCADE_GROUP_FRAGMENTS)],
             max_distance=grouper.t_chroma)
 
-    def _train_cascade(self, group_id: int, pairs) -> bool:
-        linked = self.linked_set(group_id) if self.cascade_link else {group_id}
+    def _train_cascade(self, linked: set[int]) -> bool:
+        """Train the one cascade of a set of groups, store it under the set's
+        :meth:`cascade_owner` and drop the cascades stored for its other groups (each
+        group had its own until session 21, or belonged to a set since joined)."""
+        group_id = self.cascade_owner(linked)
         negatives = self._cascade_negatives(group_id, linked)
         if not negatives:  # nothing to tell the object from yet: try at the next training
             return False
-        pairs = list(pairs) + [p for h in sorted(linked - {group_id})
-                               for p in self.memory.fragment_images(h)]
+        pairs = [p for h in [group_id, *sorted(linked - {group_id})]
+                 for p in self.memory.fragment_images(h)]
         trainer = cascade_trainer()(
             [c for c, _ in pairs], [m for _, m in pairs], negatives, **self.cascade_params
         )
@@ -812,6 +846,9 @@ class ObjectLearner:
                 "negative_images": trainer.n_negative_images_,
                 "positives": len(pairs), "linked_groups": sorted(linked - {group_id})}
         self.memory.put_detector(group_id, CASCADE_KIND, xml.encode(), len(pairs), meta)
+        for h in linked - {group_id}:
+            if self.memory.drop_detector(h, CASCADE_KIND):
+                self._dropped_cascades.add(h)
         self._new_cascades[group_id] = (xml, linked)
         return True
 
@@ -847,7 +884,6 @@ class ObjectLearner:
         frags = extract_objects_scaled(image, self.p, config=self.config,
                                        max_side=self.perception_side)
         t2 = time.perf_counter()
-        new_models: list[ObjectModel] = []
         with self.memory.step(info={"image_id": image_id}):
             gids = self.memory.add_fragments(frags, image_id, source, shape=image.shape[:2])
             if self.cascade:
@@ -873,15 +909,22 @@ class ObjectLearner:
                      "detector": "cascade"},
                     image_id,
                 )
-            self._new_cascades = {}
-            for gid in self._due():
-                model = self.train_group(gid)
-                new_models.append(model)
+            self._new_cascades, self._dropped_cascades = {}, set()
+            due = self._due()
+            new_models = [self._train_keypoints(gid) for gid in due]
+            if self.cascade:  # after every link of this step is known: one per set
+                sets = {frozenset(self.cascade_set(gid)) for gid in due}
+                for linked in sorted(sets, key=min):
+                    self._train_cascade(set(linked))
         # the step is committed: now the in-RAM detector may change
         for m in new_models:
             self.trained_at[m.label] = len(self.memory.grouper.group(m.label))
             if m.templates:
                 self.detector.add(m)
+        for gid in self._dropped_cascades:
+            self.cascades.pop(gid, None)
+            self.cascade_sides_.pop(gid, None)
+            self.cascade_aspects_.pop(gid, None)
         for gid, (xml, linked) in self._new_cascades.items():
             self.cascades[gid] = self._load_cascade(xml)
             self._set_shape(gid, linked)

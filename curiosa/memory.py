@@ -480,6 +480,14 @@ class Memory:
                  json.dumps(meta) if meta else None),
             )
 
+    def drop_detector(self, group_id: int, kind: str) -> bool:
+        """Remove the detector of ``kind`` stored for a group (inside the current step, if
+        any); returns whether there was one."""
+        with self._tx() as con:
+            cur = con.execute("DELETE FROM detectors WHERE group_id=? AND kind=?",
+                              (int(group_id), kind))
+        return cur.rowcount > 0
+
     def detectors(self, kind: str | None = None) -> list[dict]:
         """Stored detectors: group_id, kind, data, n_members, meta."""
         q = "SELECT group_id, kind, data, n_members, meta FROM detectors"

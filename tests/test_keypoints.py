@@ -858,13 +858,14 @@ def test_ivf_index_exact_with_code_dims_not_a_multiple_of_four():
 
 
 def test_inside_polygon_even_odd():
-    from curiosa.detectors.keypoints import _inside
+    from curiosa.detectors.keypoints import points_in_polygon
 
     square = np.array([[0, 0], [10, 0], [10, 10], [0, 10]], np.float32)
     pts = np.array([[5, 5], [15, 5], [-1, 5], [5, 11], [9.5, 0.5]], np.float32)
-    assert _inside(pts, square).tolist() == [True, False, False, False, True]
+    assert points_in_polygon(pts, square).tolist() == [True, False, False, False, True]
     tilted = np.array([[5, 0], [10, 5], [5, 10], [0, 5]], np.float32)  # a diamond
-    assert _inside(np.array([[5, 5], [1, 1], [9, 9]], np.float32), tilted).tolist() == [
+    assert points_in_polygon(np.array([[5, 5], [1, 1], [9, 9]], np.float32),
+                             tilted).tolist() == [
         True,
         False,
         False,

@@ -391,6 +391,8 @@ def _truck_frame(angles, seed: int) -> np.ndarray:
 
 
 def test_linked_cascades_learn_from_every_group_of_their_object(tmp_path):
+    """A set of linked groups has one cascade, under its largest group, learned from all
+    of its groups' fragments; without links each group has its own."""
     # the truck alone, then two trucks per frame: one image gives one group one
     # fragment, so the second truck starts a second group of the same object
     stream = [((a,), f"one{a}") for a in (0, 10, 20, 30, 40)] + [
@@ -403,16 +405,20 @@ def test_linked_cascades_learn_from_every_group_of_their_object(tmp_path):
             for k, (angles, fid) in enumerate(stream):
                 learner.step(_truck_frame(angles, k), fid)
             first = _group_of(mem, "one0")
-            (second,) = set(learner.cascades) - {first}
+            (second,) = {d["group_id"] for d in mem.detectors("keypoints-sift")} - {first}
             stored[link] = {d["group_id"]: d["meta"] for d in mem.detectors("cascade-opencv-xml")}
+            assert set(learner.cascades) == set(stored[link])
             n_first = len(mem.fragment_rows(first))
-    assert set(stored[True]) == set(stored[False]) == {first, second}
+    assert set(stored[False]) == {first, second}
+    assert stored[False][second]["linked_groups"] == []
+    assert stored[False][second]["positives"] == 3
     # the second group's keypoint detector was trained after the first one's, found the
-    # first group's fragments and linked the two
-    linked, alone = stored[True][second], stored[False][second]
-    assert linked["linked_groups"] == [first] and alone["linked_groups"] == []
-    assert alone["positives"] == 3 and 3 + 5 <= linked["positives"] <= 3 + n_first
-    assert stored[True][first]["linked_groups"] == []  # trained before the link was known
+    # first group's fragments and linked the two: their set's cascade replaced the first
+    # group's own, under the first (the larger) group, learning from both
+    assert set(stored[True]) == {first}
+    linked = stored[True][first]
+    assert linked["linked_groups"] == [second]
+    assert 3 + 5 < linked["positives"] <= 3 + n_first
     # the links are kept with the keypoint detectors: a reopened memory has them
     with Memory(tmp_path / "True.mem") as mem:
         reopened = ObjectLearner(mem, min_members=3, cascade=True, cascade_link=True)
@@ -420,12 +426,11 @@ def test_linked_cascades_learn_from_every_group_of_their_object(tmp_path):
         assert reopened.linked_set(first) == {first, second}
         kp = {d["group_id"]: d["meta"] for d in mem.detectors("keypoints-sift")}
         assert kp[second]["links"] == [first]
-        # the second group's cascade searches the sizes of both groups' fragments
+        # the set's cascade searches the sizes of both groups' fragments
         grouper = mem.grouper
-        assert reopened.cascade_sides_[second] == cascade_window_sides(
-            [m.bbox for g in (first, second) for m in grouper.group(g).members])
+        assert set(reopened.cascades) == set(reopened.cascade_sides_) == {first}
         assert reopened.cascade_sides_[first] == cascade_window_sides(
-            [m.bbox for m in grouper.group(first).members])
+            [m.bbox for g in (first, second) for m in grouper.group(g).members])
     with Memory(tmp_path / "False.mem") as mem:
         assert ObjectLearner(mem, min_members=3, cascade=True).links_ == {}
     # links read back but not wanted: the cascades retrained now (both groups grew by
@@ -439,5 +444,24 @@ def test_linked_cascades_learn_from_every_group_of_their_object(tmp_path):
         for g in (first, second):
             assert meta[g]["linked_groups"] == []
             assert meta[g]["positives"] == len(mem.fragment_rows(g))
+    # linking again: the first group that is due retrains its set's one cascade, and the
+    # other group's own cascade is dropped, from the memory and from the detection
     with Memory(tmp_path / "True.mem") as mem:
-        assert ObjectLearner(mem, cascade=True).links_ == {first: {second}, second: {first}}
+        joined = ObjectLearner(mem, min_members=3, retrain_growth=1.01, cascade=True,
+                               cascade_params=SMALL_CASCADE)
+        assert joined.links_ == {first: {second}, second: {first}}
+        assert set(joined.cascades) == {first, second}
+        assert len(joined.step(_truck_frame((20,), 98), "joined").trained) == 1
+        owner = joined.cascade_owner({first, second})
+        assert owner == max((first, second), key=lambda g: len(mem.fragment_rows(g)))
+        assert set(joined.cascades) == set(joined.cascade_sides_) == {owner}
+        (row,) = mem.detectors("cascade-opencv-xml")
+        assert row["group_id"] == owner
+        assert row["meta"]["linked_groups"] == [({first, second} - {owner}).pop()]
+        assert row["meta"]["positives"] == sum(len(mem.fragment_rows(g))
+                                               for g in (first, second))
+    with Memory(tmp_path / "True.mem") as mem:
+        assert set(ObjectLearner(mem, cascade=True).cascades) == {owner}
+        assert mem.drop_detector(owner, "cascade-opencv-xml")
+        assert not mem.drop_detector(owner, "cascade-opencv-xml")
+        assert mem.detectors("cascade-opencv-xml") == []

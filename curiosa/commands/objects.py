@@ -83,10 +83,11 @@ def learn_objects_command(
                                                    "frames.")] = None,
     budget_ms: Annotated[float, typer.Option(help="Per-frame time budget of direct "
                                              "detection (ms).")] = 33.0,
-    cascade: Annotated[bool, typer.Option(help="Also train a Viola-Jones cascade for every "
-                                          "group that gets a detector (up to about a "
-                                          "minute each) and run the learned cascades on "
-                                          "every frame.")] = False,
+    cascade: Annotated[bool, typer.Option(help="Also train a Viola-Jones cascade for the "
+                                          "groups that get a detector, one per set of "
+                                          "linked groups (--cascade-link; up to about a "
+                                          "minute each), and run the learned cascades "
+                                          "on every frame.")] = False,
     cascade_neighbours: Annotated[int, typer.Option(
         help="--cascade: a cascade's window counts when more than this many raw windows "
         "group around it (OpenCV's minNeighbors). Higher is stricter: on the simulator "
@@ -107,9 +108,10 @@ def learn_objects_command(
         "of the object and more clutter, which the colour filter then drops. Until "
         "session 17: 0.")] = 12,
     cascade_link: Annotated[bool, typer.Option(
-        help="--cascade: train each cascade on the fragments of the groups linked to its "
-        "own as well (their keypoint detectors find each other's fragments, colours "
-        "close): one object's views often fall into several groups.")] = True,
+        help="--cascade: one cascade for each set of linked groups (their keypoint "
+        "detectors find each other's fragments, colours close), learned from all their "
+        "fragments and kept under the set's largest group: one object's views often "
+        "fall into several groups. Off: one cascade per group, from its own.")] = True,
     cascade_size_range: Annotated[str, typer.Option(
         help="--cascade: search each cascade's windows only between LOW and HIGH times "
         "the sizes of the fragments it learned from, as LOW,HIGH (HIGH may be inf); 0: "

@@ -60,6 +60,7 @@ __all__ = [
     "ObjectModel",
     "Template",
     "exclusive_detections",
+    "points_in_polygon",
     "train_object",
 ]
 
@@ -1016,8 +1017,20 @@ class Detection:
         return (x + w / 2.0, y + h / 2.0)
 
 
-def _inside(points: np.ndarray, polygon: np.ndarray) -> np.ndarray:
-    """(n,) bool: which of ``points`` (n, 2) lie inside ``polygon`` (m, 2), even-odd rule."""
+def points_in_polygon(points: np.ndarray, polygon: np.ndarray) -> np.ndarray:
+    """Which points lie inside a polygon (even-odd rule).
+
+    Parameters
+    ----------
+    points : (n, 2) float array
+        x, y of each point.
+    polygon : (m, 2) float array
+        Its corners in order (a detection's ``outline``).
+
+    Returns
+    -------
+    (n,) bool array
+    """
     x, y = points[:, 0], points[:, 1]
     inside = np.zeros(len(points), bool)
     for (x0, y0), (x1, y1) in zip(polygon, np.roll(polygon, -1, axis=0), strict=True):
@@ -1038,7 +1051,7 @@ def exclusive_detections(dets: list[Detection], share: float) -> list[Detection]
         if pts is not None and len(pts) and kept:
             covered = np.zeros(len(pts), bool)
             for k in kept:
-                covered |= _inside(pts, k.outline)
+                covered |= points_in_polygon(pts, k.outline)
             if covered.sum() >= share * len(pts):
                 continue
         kept.append(d)
