@@ -591,8 +591,8 @@ class ObjectLearner:
         group had its own, trained on its set's fragments: on the simulator's seed 0, 89
         cascades where one per set needs 53, each costing detection time). On the
         simulator bench a cascade for every set (``--cascade-groups sets``) found 76.7 /
-        82.8 % of seeds 0 / 1's held-out views at 0.50 / 0.48 % false positives
-        (session 20, the other defaults). One cascade per object's linked groups
+        83.3 % of seeds 0 / 1's held-out views at 0.50 / 0.52 % false positives
+        (sessions 20–21, the other defaults). One cascade per object's linked groups
         (``curiosa bench objects --cascade-groups linked``, docs/objects.md, session 18)
         found 49.4 % of seed 1's held-out views at 0.27 % false positives where one per
         object's largest group found 42.2 % at 0.39 % (12 stages, colour within 0.3, 3
