@@ -405,23 +405,8 @@ def cascade_patches(ii, sq, rects, weights, feat, thr, lv, rv, stage_end, stage_
     ww = ii.shape[2] - 1
     out = np.empty(n, np.int32)
     for i in numba.prange(n):
-        out[i] = _run_cascade(
-            ii[i],
-            sq[i],
-            0,
-            0,
-            ww,
-            wh,
-            rects,
-            weights,
-            feat,
-            thr,
-            lv,
-            rv,
-            stage_end,
-            stage_thr,
-            n_stages,
-        )
+        out[i] = _run_cascade(ii[i], sq[i], 0, 0, ww, wh, rects, weights, feat, thr, lv, rv,
+                              stage_end, stage_thr, n_stages)
     return out
 
 
@@ -433,23 +418,8 @@ def cascade_positions(
     n = xs.shape[0]
     out = np.empty(n, np.int32)
     for i in numba.prange(n):
-        out[i] = _run_cascade(
-            ii,
-            sq,
-            xs[i],
-            ys[i],
-            ww,
-            wh,
-            rects,
-            weights,
-            feat,
-            thr,
-            lv,
-            rv,
-            stage_end,
-            stage_thr,
-            n_stages,
-        )
+        out[i] = _run_cascade(ii, sq, xs[i], ys[i], ww, wh, rects, weights, feat, thr, lv, rv,
+                              stage_end, stage_thr, n_stages)
     return out
 
 
@@ -501,23 +471,8 @@ def opencv_scan(
     for y in range(0, y_end, step):
         x = 0
         while x < szw_w:
-            r = _run_cascade(
-                ii,
-                sq,
-                x,
-                y,
-                ww,
-                wh,
-                rects,
-                weights,
-                feat,
-                thr,
-                lv,
-                rv,
-                stage_end,
-                stage_thr,
-                n_stages,
-            )
+            r = _run_cascade(ii, sq, x, y, ww, wh, rects, weights, feat, thr, lv, rv,
+                             stage_end, stage_thr, n_stages)
             if r == n_stages:
                 out.append((x, y))
             if r == 0 and n_stages > 0:
@@ -549,22 +504,7 @@ def scan_level(
     for j in numba.prange(ny):
         y = oy + j * step
         for i in range(nx):
-            r = _run_cascade(
-                ii,
-                sq,
-                ox + i * step,
-                y,
-                ww,
-                wh,
-                rects,
-                weights,
-                feat,
-                thr,
-                lv,
-                rv,
-                stage_end,
-                stage_thr,
-                n_stages,
-            )
+            r = _run_cascade(ii, sq, ox + i * step, y, ww, wh, rects, weights, feat, thr, lv, rv,
+                             stage_end, stage_thr, n_stages)
             out[j, i] = r == n_stages
     return out
