@@ -45,8 +45,8 @@ Measures
   (``"largest"``), for each learned object's largest set of linked groups (``"linked"``:
   groups whose SIFT detectors fire on each other's fragments and whose colours are close,
   :func:`curiosa.grouping.link_groups`, merged into one), or for every set of linked
-  groups (``"sets"``: the loop's rule since then, where each group's cascade also learns
-  from the groups linked to it; no labels involved) (positives: the group's
+  groups (``"sets"``: the loop's rule since session 21, one cascade per set of linked
+  groups; no labels involved) (positives: the group's
   fragments; negatives: their source frames with the fragment painted black, other
   learning frames with everything cut from them painted black, and fragments of the
   groups of other colours). Per test frame the learning loop's rule
@@ -473,8 +473,8 @@ def _variant_rule(variant: str) -> tuple[bool, float | None, float | None, bool]
 #: session 18 (without links); each learned object's largest (the bench's choice until
 #: session 9; it needs the labels); each learned object's largest set of linked groups
 #: (:func:`_linked_groups`; the choice of one set per object needs the labels, the
-#: linking does not); or every set of linked groups (the learning loop's rule since: no
-#: labels at all).
+#: linking does not); or every set of linked groups (the learning loop's rule since
+#: session 21: no labels at all).
 CASCADE_GROUPS = ("all", "largest", "linked", "sets")
 
 
@@ -1419,8 +1419,8 @@ def _cascade_rows(f: dict, o: dict) -> list[str]:
                         f"{od.get('ms_per_frame_mean', '–')} / "
                         f"{od.get('ms_per_frame_p95', '–')} |")
         if name.startswith("cascade") and k == str(CASCADE_NEIGHBOURS[0]) and not variant:
-            kind = {"sets": "sets of linked"}.get(fd.get("cascade_groups", "largest"),
-                                                  fd.get("cascade_groups", "largest"))
+            kind = fd.get("cascade_groups", "largest")
+            kind = {"sets": "sets of linked"}.get(kind, kind)
             rows.append(f"| cascades ({kind} groups: "
                         f"{len(fd['training'])}): training s, sum over cascades / ms per "
                         f"frame (all cascades) | – | {fd.get('training_s_sum', '–')} / "

@@ -129,15 +129,17 @@ def parallel_map(
         sent: dict[str, tuple[int, Any]] = {}  # task key -> (index, scattered argument)
         done = as_completed()
 
-        def send() -> None:
-            for i, x in todo:
-                arg = made(x)
-                if scatter:  # in a list: a tuple would be scattered element by element
-                    arg = client.scatter([arg])[0]
-                fut = client.submit(fn, arg, pure=False)
-                sent[fut.key] = (i, arg if scatter else None)
-                done.add(fut)
+        def send() -> None:  # the next item, if any
+            nxt = next(todo, None)
+            if nxt is None:
                 return
+            i, x = nxt
+            arg = made(x)
+            if scatter:  # in a list: a tuple would be scattered element by element
+                arg = client.scatter([arg])[0]
+            fut = client.submit(fn, arg, pure=False)
+            sent[fut.key] = (i, arg if scatter else None)
+            done.add(fut)
 
         for _ in range(limit):
             send()
