@@ -127,6 +127,14 @@ class PerceptionConfig:
         When the opening leaves one core holding at least this share (0–1] of the
         fragment's pixels, it only trimmed the fragment's rim, and the fragment stays
         whole; 1 = only when nothing was trimmed.
+    rescan : int
+        Looks after the first (0 = one look, as in the thesis; at most 5; needs
+        ``threshold="adaptive"``). Each look inhibits the segments selected so far and
+        applies the threshold again to the rest (t_s times the mean saliency of what is
+        left; the border cut as before), as attention models inhibit a fixated region to
+        find the next. The grown selection's fragments that are not an earlier fragment
+        found again (IoU > 0.5, ``extraction.RESCAN_SAME``) are added, so a second
+        object that a photograph's own subject outshines is found too.
     """
 
     bins: int = 8
@@ -157,6 +165,7 @@ class PerceptionConfig:
     compact: float = 0.0
     compact_solidity: float = 0.75
     compact_keep: float = 1.0
+    rescan: int = 0
 
     def __post_init__(self) -> None:
         checks = {
@@ -187,11 +196,17 @@ class PerceptionConfig:
             "compact": 0.0 <= self.compact < 0.5,
             "compact_solidity": 0.0 < self.compact_solidity <= 1.0,
             "compact_keep": 0.0 < self.compact_keep <= 1.0,
+            "rescan": isinstance(self.rescan, int) and not isinstance(self.rescan, bool)
+            and 0 <= self.rescan <= 5,
         }
         bad = [k for k, ok in checks.items() if not ok]
         if bad:
             k = bad[0]
             raise ParameterError(f"invalid value for {k}: {getattr(self, k)!r}")
+        if self.rescan and self.threshold != "adaptive":
+            # an absolute threshold would select nothing new on a second look
+            raise ParameterError("rescan needs threshold='adaptive' (a look thresholds the "
+                                 "rest against its own mean saliency)")
 
 
 THESIS = PerceptionConfig(
@@ -243,7 +258,12 @@ ROBOT = replace(
 #: lost), so ``robot`` does not split. These figures were measured with the grey-aware
 #: segmentation of ``default`` (``grey_chroma = 8``), which ``robot-mbd`` keeps; on the
 #: bench's seed 0 (``curiosa bench objects``) it is the configuration the bench uses.
-ROBOT_MBD = replace(ROBOT, barrier=1.5, enhance=20.0, t_s=1.0, split=1.15, grey_chroma=8.0)
+#: Since session 22 it takes a second look (``rescan=1``): on the COIL composites (108
+#: views) the presented object is extracted in 59.0 / 69.7 % of the learning images on
+#: seeds 0 / 1 against 48.6 / 63.0 % (chosen on seeds 11 and 13: 67.5 / 67.6 % against
+#: 59.6 / 57.5 %), at about 1.7 x the time per frame.
+ROBOT_MBD = replace(ROBOT, barrier=1.5, enhance=20.0, t_s=1.0, split=1.15, grey_chroma=8.0,
+                    rescan=1)
 #: ``default`` for a robot looking at objects on a table (the simulator's world, and
 #: ``learn-objects --sim``): a fragment that sprawls (solidity below 0.75) is cut to its
 #: compact cores. A salient stretch of a textured table cloth, or an object's shadow,

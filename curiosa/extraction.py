@@ -14,6 +14,10 @@ one fragment.
 With ``compact`` > 0 (``tabletop``), a fragment that sprawls is then
 cut to its compact cores (:func:`_compact`): a salient stretch of a textured table, or an
 object's shadow, hangs on the object by thin bridges that an opening removes.
+
+With ``rescan`` > 0 (``robot-mbd``), the extraction takes further looks (:func:`_rescan`):
+the segments selected so far are inhibited and the rest is thresholded again against its
+own mean saliency, so an object outshone by a larger, more salient one is found too.
 """
 
 from __future__ import annotations
@@ -111,7 +115,7 @@ class Extraction:
     labels : (H, W) int32
         Segmentation.
     selected : (H, W) bool
-        Union of the segments kept by Eq. 11 (before the area filter).
+        Union of the segments kept by Eq. 11, in every look (before the area filter).
     global_map, local_map : (H, W) float32
         M (Eq. 3, 0–255) and D (Eq. 5, 0–2).
     p : float
@@ -157,21 +161,59 @@ def select_segments(labels: np.ndarray, sal: np.ndarray, cfg: PerceptionConfig) 
 
 
 def _select(labels: np.ndarray, sal: np.ndarray, cfg: PerceptionConfig):
-    """Eq. 11's selection and every segment's mean saliency."""
+    """Eq. 11's selection, every segment's mean saliency and pixel count, and which
+    segments pass the tests other than the mean's (variance, border cut)."""
     from .saliency import border_band
 
     nlab = int(labels.max()) + 1
     cnt, mean, var, edge = _segment_stats(labels, sal, nlab, border_band(labels.shape))
+    others = np.ones(nlab, bool)
+    if cfg.t_var > 0:
+        others &= var * (255.0**2) > cfg.t_var
+    if cfg.border_cut < 1.0:
+        others &= edge / np.maximum(cnt, 1.0) <= cfg.border_cut
     if cfg.threshold == "absolute":
         keep = mean > cfg.t_s
     else:
         # the image mean from the per-segment sums (same value as sal.mean(), one pass less)
         keep = mean > cfg.t_s * float((mean * cnt).sum() / max(cnt.sum(), 1.0))
-    if cfg.t_var > 0:
-        keep &= var * (255.0**2) > cfg.t_var
-    if cfg.border_cut < 1.0:
-        keep &= edge / np.maximum(cnt, 1.0) <= cfg.border_cut
-    return keep, mean
+    return keep & others, mean, cnt, others
+
+
+def _rescan(image, labels, sal, cfg, keep, seg_mean, cnt, others, frags):
+    """``cfg.rescan`` further looks (see :class:`PerceptionConfig`): each thresholds the
+    segments not yet selected against their own mean saliency and adds the grown
+    selection's fragments that no earlier fragment covers. Returns the grown selection."""
+    for _ in range(cfg.rescan):
+        rest = ~keep
+        if not rest.any():
+            break
+        mu = float((seg_mean[rest] * cnt[rest]).sum() / max(cnt[rest].sum(), 1.0))
+        more = rest & others & (seg_mean > cfg.t_s * mu)
+        if not more.any():
+            break
+        keep = keep | more
+        found = list(frags)
+        for f in _fragments_from_selection(image, labels, sal, keep, cfg, seg_mean)[0]:
+            if not any(_same_fragment(f, g) for g in found):
+                frags.append(f)
+    return keep
+
+
+#: A later look's fragment whose IoU with an earlier one is above this is the same thing
+#: found again, and is not added: of two fragments of one object in one image, only one
+#: may join the object's group (Algorithm 1), so the other would go to a wrong group.
+RESCAN_SAME = 0.5
+
+
+def _same_fragment(f: Fragment, g: Fragment, iou: float = RESCAN_SAME) -> bool:
+    """Whether two fragments of one image overlap by more than ``iou``."""
+    fx, fy, fw, fh = f.bbox
+    gx, gy, gw, gh = g.bbox
+    if fx >= gx + gw or gx >= fx + fw or fy >= gy + gh or gy >= fy + fh:
+        return False
+    inter = int(np.count_nonzero(f.mask & g.mask))
+    return inter > iou * (f.area + g.area - inter)
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -564,9 +606,10 @@ def fragments_from_map(
     Returns
     -------
     fragments : list of Fragment
-        Most salient first (mean saliency times area).
+        The first look's, most salient first (mean saliency times area), then those each
+        further look (``cfg.rescan``) added, in the same order.
     selected : (H, W) bool ndarray
-        Union of the kept segments (before the area filter).
+        Union of the kept segments of every look (before the area filter).
     """
     labels, sal = np.asarray(labels), np.asarray(sal)
     if labels.ndim != 2 or labels.shape != sal.shape or labels.shape != np.shape(image)[:2]:
@@ -578,8 +621,12 @@ def fragments_from_map(
         raise ParameterError(
             f"labels must be int32 and saliency float32 (got {labels.dtype}, {sal.dtype})"
         )
-    keep, seg_mean = _select(labels, sal, cfg)
-    return _fragments_from_selection(image, labels, sal, keep, cfg, seg_mean)
+    keep, seg_mean, cnt, others = _select(labels, sal, cfg)
+    frags, selected = _fragments_from_selection(image, labels, sal, keep, cfg, seg_mean)
+    if cfg.rescan:
+        keep = _rescan(image, labels, sal, cfg, keep, seg_mean, cnt, others, frags)
+        selected = keep[labels]
+    return frags, selected
 
 
 def extract(
@@ -635,8 +682,8 @@ def extract_objects(
     Returns
     -------
     list of Fragment
-        Most salient first (by mean saliency times area). Empty when nothing stands out
-        (uniform, all-black or tiny images).
+        Most salient first (by mean saliency times area; with ``rescan``, per look).
+        Empty when nothing stands out (uniform, all-black or tiny images).
 
     Examples
     --------

@@ -65,6 +65,7 @@ __all__ = [
     "describe",
     "describe_crop",
     "group_links",
+    "grouper_for",
     "link_groups",
     "measures",
     "merge_groups",
@@ -547,6 +548,31 @@ class FragmentGrouper:
     def __repr__(self) -> str:
         p = ", ".join(f"{k}={v!r}" for k, v in self.get_params().items())
         return f"FragmentGrouper({p}) with {len(self.groups_)} group(s)"
+
+
+#: The chromaticity threshold (``t_chroma``) that goes with a perception configuration
+#: where it is not the thesis's 0.35. ``robot-mbd`` sees objects among the pieces of a
+#: cluttered photograph; at 0.35 groups founded early by such clutter become catch-alls,
+#: their mean histogram mixed from many members, that take in objects. On the COIL
+#: composites (``bench objects``, 108 views, one look, session 22), 0.25 puts 94.1 /
+#: 97.8 % of the fragments in the right group on seeds 0 / 1 against 86.2 / 91.6 %, and
+#: SIFT finds 45.6 / 67.8 % of the held-out views against 43.9 / 58.3 %, at fewer false
+#: positives (0.19 / 0.09 % against 0.28 / 0.25 %). It was chosen on seeds 11 and 13 with
+#: the second look (``rescan``): 0.2 put 96.8 / 96.4 % in the right group against 93.1 /
+#: 92.9 %, but SIFT found 51.7 / 61.7 % against 58.3 / 62.2 %. The simulator's
+#: ``tabletop`` keeps 0.35: its groups are already 97.9 / 96.6 % right (docs/objects.md).
+T_CHROMA_FOR_CONFIG: dict[str, float] = {"robot-mbd": 0.25}
+
+
+def grouper_for(config: object = "default", **params) -> FragmentGrouper:
+    """The grouper that goes with a perception configuration (its name, as in
+    :data:`curiosa.config.CONFIGS`; a :class:`~curiosa.config.PerceptionConfig` or an
+    unknown name gets the thesis's thresholds): :class:`FragmentGrouper` with the
+    ``t_chroma`` of :data:`T_CHROMA_FOR_CONFIG`, ``params`` overriding."""
+    chosen = T_CHROMA_FOR_CONFIG.get(config) if isinstance(config, str) else None
+    if chosen is not None:
+        params = {"t_chroma": chosen, **params}
+    return FragmentGrouper(**params)
 
 
 #: Largest chromaticity distance at which a keypoint link joins two groups

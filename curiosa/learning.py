@@ -530,7 +530,10 @@ class ObjectLearner:
     ----------
     memory : Memory
         Where fragments, groups and detectors are kept; detectors already stored in it
-        are loaded, so a reopened memory recognises what it learned before.
+        are loaded, so a reopened memory recognises what it learned before. Its grouper
+        groups the fragments: ``Memory(path, grouper=grouper_for(config))``
+        (:func:`curiosa.grouping.grouper_for`) gives a new memory the grouping measured
+        with ``config``, as ``learn-objects`` does.
     min_members : int, default 5
         A group gets a detector once it has this many fragments.
     method : {"sift", "lite", "orb"}, default "sift"

@@ -103,7 +103,7 @@ from .detectors.keypoints import (
 )
 from .errors import DatasetError, ParameterError
 from .extraction import PERCEPTION_SIDE, Fragment, extract_objects_scaled
-from .grouping import FragmentGrouper, Group, link_groups, merge_groups
+from .grouping import FragmentGrouper, Group, grouper_for, link_groups, merge_groups
 from .learning import (
     CASCADE_GROUP_FRAGMENTS,
     CASCADE_OTHER_FRAMES,
@@ -684,8 +684,8 @@ def _cascade_measures(grouper, big, learn_scenes, tests, learned, params, keypoi
 
 def _run_pipeline(kind, learn_scenes, tests, learned, views, config, p, min_members,
                   methods, progress, cascade_params: dict | None = None,
-                  cascade_kw: dict | None = None):
-    grouper = FragmentGrouper()
+                  cascade_kw: dict | None = None, t_chroma: float = 0.35):
+    grouper = FragmentGrouper(t_chroma=t_chroma)
     labels: dict[int, list[int]] = {}
     ok = strict = 0
     ms = []
@@ -1133,7 +1133,8 @@ def run_objects_bench(coil, backgrounds, n_objects: int = 20, n_scale: int = 50,
                       cascade_params: dict | None = None, cascade_groups: str = "all",
                       workers: int | None = 0, scheduler: str | None = None,
                       learn_views: int = len(LEARN_ANGLES),
-                      frame: tuple[int, int] = (320, 240)) -> dict:
+                      frame: tuple[int, int] = (320, 240),
+                      t_chroma: float | None = None) -> dict:
     """Run the whole benchmark; write ``objects.md``, ``objects.json`` and
     ``objects_gallery.png`` to ``out`` (``objects-sim.*`` for ``world="sim"``); return
     the results (with a ``summary`` line).
@@ -1146,6 +1147,9 @@ def run_objects_bench(coil, backgrounds, n_objects: int = 20, n_scale: int = 50,
     ``frame``: the simulator camera's (width, height); above 320 x 240 the perception
     runs on the frame shrunk to 320 x 240 and the detectors on the full frame (the
     composites are 320 x 240 only: COIL's views are 128 x 128).
+    ``t_chroma``: the grouping's chromaticity threshold; None: the one that goes with
+    ``config`` (:func:`curiosa.grouping.grouper_for`: 0.25 for ``robot-mbd``, else the
+    thesis's 0.35).
 
     ``cascades``: also train a Viola–Jones cascade for every detector group of the full
     pipeline (``cascade_groups="all"``, as the learning loop does) or for each learned
@@ -1170,6 +1174,8 @@ def run_objects_bench(coil, backgrounds, n_objects: int = 20, n_scale: int = 50,
                                  f"{cascade_groups!r}")
         if workers is not None and workers < 0:
             raise ParameterError(f"workers must be >= 0, got {workers}")
+    grouper_params = (grouper_for(config) if t_chroma is None
+                      else FragmentGrouper(t_chroma=t_chroma)).get_params()  # checks it
     t_start = time.perf_counter()
     cv2.setRNGSeed(seed)  # RANSAC; FLANN's randomised trees
     if world == "coil":
@@ -1186,7 +1192,7 @@ def run_objects_bench(coil, backgrounds, n_objects: int = 20, n_scale: int = 50,
             "test_scenes": len(tests), "negative_scenes": n_negatives,
             "config": config, "p": p, "min_members": min_members,
             "backgrounds": [str(b) for b in backgrounds], "frame": list(frame),
-            "world": world,
+            "world": world, "t_chroma": grouper_params["t_chroma"],
         }
     }
     if cp is not None:
@@ -1194,11 +1200,12 @@ def run_objects_bench(coil, backgrounds, n_objects: int = 20, n_scale: int = 50,
         results["protocol"]["cascade_groups"] = cascade_groups
     full, grouper, labels, dets, cascade_shown = _run_pipeline(
         "full", learn_scenes, tests, learned, views, config, p, min_members, methods,
-        progress, cp, dict(groups=cascade_groups, workers=workers, scheduler=scheduler))
+        progress, cp, dict(groups=cascade_groups, workers=workers, scheduler=scheduler),
+        grouper_params["t_chroma"])
     results["full"] = full
     oracle, ogrouper, olabels, odets, _ = _run_pipeline("oracle", learn_scenes, tests, learned,
                                                      views, config, p, min_members, methods,
-                                                     progress)
+                                                     progress, t_chroma=grouper_params["t_chroma"])
     results["oracle_extraction"] = oracle
     if world == "sim":  # the catalogue knows which objects carry a photograph
         photo = sim_photo_textured(n_objects, n_objects, seed)
@@ -1277,8 +1284,9 @@ def _markdown(r: dict, methods) -> str:
         f"{len(set(pr['learn_views']))} distinct views), {pr['test_scenes']} test "
         f"scenes (held-out views 10°+40°k, other "
         f"{'wall photographs' if sim else 'backgrounds'}; {pr['negative_scenes']} without "
-        f"any learned object); perception config `{pr['config']}`, p = {pr['p']}; a detector "
-        f"per group with >= {pr['min_members']} fragments.",
+        f"any learned object); perception config `{pr['config']}`, p = {pr['p']}; grouping "
+        f"t_chroma = {pr.get('t_chroma', 0.35)}; a detector per group with >= "
+        f"{pr['min_members']} fragments.",
         f"- machine: {r['machine']}; total {r['seconds']} s.",
         "",
         "| measure | thesis | full pipeline | oracle extraction |",

@@ -64,6 +64,6 @@ def test_cache_keys_cover_every_field():
     from curiosa.fitting import SALIENCY_FIELDS, SEGMENTATION_FIELDS
 
     selection_only = {"border_cut", "min_area", "t_s", "t_var", "threshold", "split", "compact",
-                      "compact_solidity", "compact_keep"}
+                      "compact_solidity", "compact_keep", "rescan"}
     names = {f.name for f in fields(PerceptionConfig)}
     assert names == set(SEGMENTATION_FIELDS) | set(SALIENCY_FIELDS) | selection_only

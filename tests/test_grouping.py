@@ -241,3 +241,16 @@ def test_the_bench_keeps_every_linked_set_for_the_loops_rule():
     assert sorted(g.id for g in merged.groups_) == [0, 2, 4, 5]
     assert [len(merged.group(g)) for g in (0, 2, 4, 5)] == [5, 5, 3, 2]
     assert report["linked_sets"] == 4 and report["sets_of_several_objects"] == 0
+
+
+def test_grouper_for_a_configuration():
+    from curiosa.config import resolve_config
+    from curiosa.grouping import grouper_for
+
+    assert grouper_for("robot-mbd").t_chroma == 0.25
+    assert grouper_for("tabletop").t_chroma == grouper_for("thesis").t_chroma == 0.35
+    assert grouper_for(resolve_config("robot-mbd")).t_chroma == 0.35  # no name, no choice
+    assert grouper_for("robot-mbd", t_chroma=0.3, t_area=5.0).get_params() == {
+        **FragmentGrouper().get_params(), "t_chroma": 0.3, "t_area": 5.0}
+    with pytest.raises(ParameterError, match="t_chroma"):
+        grouper_for("robot-mbd", t_chroma=0.0)

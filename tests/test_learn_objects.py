@@ -117,6 +117,15 @@ def test_cli_images_then_continue(tmp_path, frames):
     assert "(10 already in memory)" in p.stdout
     with Memory(mem) as m:
         assert m.n_steps == 10
+        # made with robot-mbd (the default for images): its grouping's colour threshold
+        assert m.grouper.t_chroma == 0.25
+    # another threshold cannot continue this memory, which is left as it was
+    p = run("learn-objects", "--images", str(folder), "--memory", str(mem), "-q",
+            "--t-chroma", "0.35")
+    assert p.returncode == 2 and "cannot continue it with" in p.stderr
+    assert "'t_chroma': 0.25" in p.stderr
+    with Memory(mem) as m:
+        assert m.n_steps == 10 and m.grouper.t_chroma == 0.25
 
 
 def test_cli_video(tmp_path, frames):
@@ -157,6 +166,9 @@ def test_cli_errors(tmp_path):
         p = run("learn-objects", "--images", str(tmp_path), "--memory",
                 str(tmp_path / "c.mem"), "--cascade", "--cascade-size-range", bad)
         assert p.returncode == 2 and "--cascade-size-range must be LOW,HIGH" in p.stderr
+    p = run("learn-objects", "--images", str(tmp_path), "--memory", str(tmp_path / "c.mem"),
+            "--t-chroma", "1.5")
+    assert p.returncode == 2 and "t_chroma must be in (0, 1]" in p.stderr
     assert not (tmp_path / "c.mem").exists()  # refused before anything is written
     assert "objects" in run("bench", "--help").stdout
 

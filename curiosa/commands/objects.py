@@ -78,6 +78,12 @@ def learn_objects_command(
         "objects on a table; measured best there), 'default' (tuned on photographs) or "
         "'thesis'.",
         show_default=False)] = None,
+    t_chroma: Annotated[float | None, typer.Option(
+        help="Grouping: largest chromaticity distance (0-1] at which a fragment may join a "
+        "group. Default: 0.25 with 'robot-mbd' (measured on cluttered composites, 108 "
+        "frames per object; with 18, 0.35 gets more objects a detector), the thesis's "
+        "0.35 otherwise. Taken when the memory is created; a memory keeps its own.",
+        show_default=False)] = None,
     every: Annotated[int, typer.Option(help="Video/camera: use every k-th frame.")] = 1,
     max_frames: Annotated[int | None, typer.Option(help="Stop after this many new "
                                                    "frames.")] = None,
@@ -166,10 +172,16 @@ def learn_objects_command(
         raise ParameterError(
             f"--cascade-colour-share must be in [0, 1], got {cascade_colour_share}")
     size_range = _size_range(cascade_size_range)
-    mem = Memory(memory)  # first: a foreign or damaged file is refused before any work
+    if config is None:
+        config = "tabletop" if sim is not None else "robot-mbd"
+    grouper = None  # an existing memory continues with the thresholds it was made with
+    if t_chroma is not None or not (memory.exists() and memory.stat().st_size > 0):
+        from ..grouping import grouper_for
+
+        grouper = grouper_for(config, **({} if t_chroma is None else {"t_chroma": t_chroma}))
+    # first: a foreign or damaged file is refused before any work
+    mem = Memory(memory, grouper=grouper)
     try:
-        if config is None:
-            config = "tabletop" if sim is not None else "robot-mbd"
         _learn(mem, memory, images, video, camera, out, min_members, method, p, config,
                every, max_frames, budget_ms, quiet, cascade, (sim, sim_photos, seed, frame),
                cascade_neighbours=cascade_neighbours, cascade_max_colour=cascade_max_colour,
@@ -309,6 +321,9 @@ def bench_objects_command(
     config: Annotated[str, typer.Option(help="Perception parameters (robot-mbd, robot, "
                                         "tabletop, default, thesis).")] = "robot-mbd",
     p: Annotated[float, typer.Option("--p", help="Visual attention scale.")] = 0.4,
+    t_chroma: Annotated[float | None, typer.Option(
+        help="Grouping's chromaticity threshold (0-1]. Default: 0.25 with robot-mbd, the "
+        "thesis's 0.35 otherwise.", show_default=False)] = None,
     out: Annotated[Path, typer.Option(help="Results folder.")] = Path("bench/results"),
     quick: Annotated[bool, typer.Option(help="Small run (5 objects) to check the "
                                         "pipeline; writes to OUT/objects-quick.")] = False,
@@ -329,10 +344,10 @@ def bench_objects_command(
                      "them on the same test frames, alone and together with SIFT."),
     ] = False,
     learn_views: Annotated[int, typer.Option(
-        help="Learning frames per object (the thesis used 100-600). With --world sim: "
-        "evenly over the turn, in three tutor sessions (a multiple of 3). COIL: 18 "
-        "(0, 20, ..., 340 degrees) or a multiple of 27 (the views that are not test "
-        "views, turn after turn, each frame a new scene).")] = 18,
+        help="Learning frames per object (the thesis used 100-600; 18 by default until "
+        "session 22). With --world sim: evenly over the turn, in three tutor sessions (a "
+        "multiple of 3). COIL: 18 (0, 20, ..., 340 degrees) or a multiple of 27 (the "
+        "views that are not test views, turn after turn, each frame a new scene).")] = 108,
     frame: Annotated[str, typer.Option(
         help="With --world sim: the camera's frame, WxH (4:3). Above 320x240 the "
         "perception runs on the frame shrunk to 320x240 and the detectors on the full "
@@ -378,7 +393,7 @@ def bench_objects_command(
                             config=config, p=p, out=out, progress=True, world=world,
                             cascades=group_cascades, cascade_groups=cascade_groups,
                             workers=workers, scheduler=scheduler, learn_views=learn_views,
-                            frame=frame)
+                            frame=frame, t_chroma=t_chroma)
     typer.echo(res["summary"])
     if cascade_ids:
         from ..detectors.cascade import run_cascade_benchmark
