@@ -261,7 +261,10 @@ ROBOT = replace(
 #: Since session 22 it takes a second look (``rescan=1``): on the COIL composites (108
 #: views) the presented object is extracted in 59.0 / 69.7 % of the learning images on
 #: seeds 0 / 1 against 48.6 / 63.0 % (chosen on seeds 11 and 13: 67.5 / 67.6 % against
-#: 59.6 / 57.5 %), at about 1.7 x the time per frame.
+#: 59.6 / 57.5 %). It costs time: over 300 frames of seed 11 in one process, each frame
+#: through both in turn, extraction took 32.1 against 10.3 ms per frame and grouping 16.2
+#: against 7.2 ms (more fragments, more groups); most of it is the split of the large
+#: components the second look selects.
 ROBOT_MBD = replace(ROBOT, barrier=1.5, enhance=20.0, t_s=1.0, split=1.15, grey_chroma=8.0,
                     rescan=1)
 #: ``default`` for a robot looking at objects on a table (the simulator's world, and

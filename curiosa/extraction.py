@@ -183,7 +183,8 @@ def _select(labels: np.ndarray, sal: np.ndarray, cfg: PerceptionConfig):
 def _rescan(image, labels, sal, cfg, keep, seg_mean, cnt, others, frags):
     """``cfg.rescan`` further looks (see :class:`PerceptionConfig`): each thresholds the
     segments not yet selected against their own mean saliency and adds the grown
-    selection's fragments that no earlier fragment covers. Returns the grown selection."""
+    selection's fragments that are not an earlier fragment found again (IoU above
+    :data:`RESCAN_SAME`). Returns the grown selection."""
     for _ in range(cfg.rescan):
         rest = ~keep
         if not rest.any():
