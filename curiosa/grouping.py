@@ -564,14 +564,17 @@ class FragmentGrouper:
 T_CHROMA_FOR_CONFIG: dict[str, float] = {"robot-mbd": 0.25}
 
 
-def grouper_for(config: object = "default", **params) -> FragmentGrouper:
+def grouper_for(config: object = "default", t_chroma: float | None = None,
+                **params) -> FragmentGrouper:
     """The grouper that goes with a perception configuration (its name, as in
     :data:`curiosa.config.CONFIGS`; a :class:`~curiosa.config.PerceptionConfig` or an
     unknown name gets the thesis's thresholds): :class:`FragmentGrouper` with the
-    ``t_chroma`` of :data:`T_CHROMA_FOR_CONFIG`, ``params`` overriding."""
-    chosen = T_CHROMA_FOR_CONFIG.get(config) if isinstance(config, str) else None
-    if chosen is not None:
-        params = {"t_chroma": chosen, **params}
+    ``t_chroma`` of :data:`T_CHROMA_FOR_CONFIG` unless ``t_chroma`` is given, and the
+    other ``params``."""
+    if t_chroma is None and isinstance(config, str):
+        t_chroma = T_CHROMA_FOR_CONFIG.get(config)
+    if t_chroma is not None:
+        params["t_chroma"] = t_chroma
     return FragmentGrouper(**params)
 
 

@@ -1174,8 +1174,7 @@ def run_objects_bench(coil, backgrounds, n_objects: int = 20, n_scale: int = 50,
                                  f"{cascade_groups!r}")
         if workers is not None and workers < 0:
             raise ParameterError(f"workers must be >= 0, got {workers}")
-    grouper_params = (grouper_for(config) if t_chroma is None
-                      else FragmentGrouper(t_chroma=t_chroma)).get_params()  # checks it
+    t_chroma = grouper_for(config, t_chroma).t_chroma  # named now, checked
     t_start = time.perf_counter()
     cv2.setRNGSeed(seed)  # RANSAC; FLANN's randomised trees
     if world == "coil":
@@ -1192,7 +1191,7 @@ def run_objects_bench(coil, backgrounds, n_objects: int = 20, n_scale: int = 50,
             "test_scenes": len(tests), "negative_scenes": n_negatives,
             "config": config, "p": p, "min_members": min_members,
             "backgrounds": [str(b) for b in backgrounds], "frame": list(frame),
-            "world": world, "t_chroma": grouper_params["t_chroma"],
+            "world": world, "t_chroma": t_chroma,
         }
     }
     if cp is not None:
@@ -1201,11 +1200,11 @@ def run_objects_bench(coil, backgrounds, n_objects: int = 20, n_scale: int = 50,
     full, grouper, labels, dets, cascade_shown = _run_pipeline(
         "full", learn_scenes, tests, learned, views, config, p, min_members, methods,
         progress, cp, dict(groups=cascade_groups, workers=workers, scheduler=scheduler),
-        grouper_params["t_chroma"])
+        t_chroma)
     results["full"] = full
     oracle, ogrouper, olabels, odets, _ = _run_pipeline("oracle", learn_scenes, tests, learned,
                                                      views, config, p, min_members, methods,
-                                                     progress, t_chroma=grouper_params["t_chroma"])
+                                                     progress, t_chroma=t_chroma)
     results["oracle_extraction"] = oracle
     if world == "sim":  # the catalogue knows which objects carry a photograph
         photo = sim_photo_textured(n_objects, n_objects, seed)

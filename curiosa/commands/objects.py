@@ -178,7 +178,7 @@ def learn_objects_command(
     if t_chroma is not None or not (memory.exists() and memory.stat().st_size > 0):
         from ..grouping import grouper_for
 
-        grouper = grouper_for(config, **({} if t_chroma is None else {"t_chroma": t_chroma}))
+        grouper = grouper_for(config, t_chroma)
     # first: a foreign or damaged file is refused before any work
     mem = Memory(memory, grouper=grouper)
     try:
