@@ -550,18 +550,28 @@ class FragmentGrouper:
         return f"FragmentGrouper({p}) with {len(self.groups_)} group(s)"
 
 
-#: The chromaticity threshold (``t_chroma``) that goes with a perception configuration
-#: where it is not the thesis's 0.35. ``robot-mbd`` sees objects among the pieces of a
-#: cluttered photograph; at 0.35 groups founded early by such clutter become catch-alls,
-#: their mean histogram mixed from many members, that take in objects. On the COIL
-#: composites (``bench objects``, 108 views, one look, session 22), 0.25 puts 94.1 /
-#: 97.8 % of the fragments in the right group on seeds 0 / 1 against 86.2 / 91.6 %, and
-#: SIFT finds 45.6 / 67.8 % of the held-out views against 43.9 / 58.3 %, at fewer false
-#: positives (0.19 / 0.09 % against 0.28 / 0.25 %). It was chosen on seeds 11 and 13 with
-#: the second look (``rescan``): 0.2 put 96.8 / 96.4 % in the right group against 93.1 /
-#: 92.9 %, but SIFT found 51.7 / 61.7 % against 58.3 / 62.2 %. The simulator's
-#: ``tabletop`` keeps 0.35: its groups are already 97.9 / 96.6 % right (docs/objects.md).
-T_CHROMA_FOR_CONFIG: dict[str, float] = {"robot-mbd": 0.25}
+#: The grouping thresholds that go with a perception configuration where they are not
+#: the thesis's. ``robot-mbd`` sees objects among the pieces of a cluttered photograph.
+#:
+#: * ``t_chroma`` 0.25 (thesis 0.35): at 0.35 groups founded early by such clutter become
+#:   catch-alls, their mean histogram mixed from many members, that take in objects. On
+#:   the COIL composites (``bench objects``, 108 views, one look, session 22), 0.25 puts
+#:   94.1 / 97.8 % of the fragments in the right group on seeds 0 / 1 against 86.2 /
+#:   91.6 %, and SIFT finds 45.6 / 67.8 % of the held-out views against 43.9 / 58.3 %.
+#:   Chosen on seeds 11 and 13 with the second look (``rescan``): 0.2 put 96.8 / 96.4 % in
+#:   the right group against 93.1 / 92.9 %, but SIFT found 51.7 / 61.7 % against 58.3 /
+#:   62.2 %.
+#: * ``t_area`` 2 (thesis 10, session 23): most fragments left in a wrong group share it
+#:   with partial cut-outs of the same object, smaller than the whole views, which outvote
+#:   them. Areas within a factor of 2 of the group's keep the parts apart: on seeds 11 /
+#:   13, 96.8 / 95.7 % in the right group against 93.1 / 92.9 %, SIFT 57.8 / 61.7 %
+#:   against 58.3 / 62.2 % at 0.04 / 0.13 % false positives against 0.20 / 0.13 %.
+#:
+#: The simulator's ``tabletop`` keeps the thesis's thresholds: its groups are already
+#: 97.9 / 96.6 % right, and its objects' areas change with their distance
+#: (docs/objects.md).
+GROUPER_FOR_CONFIG: dict[str, dict[str, float]] = {
+    "robot-mbd": {"t_chroma": 0.25, "t_area": 2.0}}
 
 
 def grouper_for(config: object = "default", t_chroma: float | None = None,
@@ -569,13 +579,13 @@ def grouper_for(config: object = "default", t_chroma: float | None = None,
     """The grouper that goes with a perception configuration (its name, as in
     :data:`curiosa.config.CONFIGS`; a :class:`~curiosa.config.PerceptionConfig` or an
     unknown name gets the thesis's thresholds): :class:`FragmentGrouper` with the
-    ``t_chroma`` of :data:`T_CHROMA_FOR_CONFIG` unless ``t_chroma`` is given, and the
-    other ``params``."""
-    if t_chroma is None and isinstance(config, str):
-        t_chroma = T_CHROMA_FOR_CONFIG.get(config)
+    thresholds of :data:`GROUPER_FOR_CONFIG`, where ``t_chroma`` (unless None) and the
+    other ``params`` take precedence."""
+    chosen = dict(GROUPER_FOR_CONFIG.get(config, {})) if isinstance(config, str) else {}
+    chosen.update(params)
     if t_chroma is not None:
-        params["t_chroma"] = t_chroma
-    return FragmentGrouper(**params)
+        chosen["t_chroma"] = t_chroma
+    return FragmentGrouper(**chosen)
 
 
 #: Largest chromaticity distance at which a keypoint link joins two groups

@@ -234,7 +234,7 @@ def cascade_window_sides(bboxes: Iterable[tuple[int, int, int, int]],
         ``(smallest, largest)`` window side in pixels, for ``detectMultiScale``'s
         ``minSize`` and ``maxSize``; ``largest`` is 0 when unlimited.
     """
-    lo, hi = _check_size_range(size_range)
+    lo, hi = check_size_range(size_range)
     sides = [max(int(b[2]), int(b[3])) for b in bboxes]
     if not sides:
         raise ParameterError("cascade_window_sides needs at least one fragment bounding box")
@@ -246,7 +246,7 @@ def cascade_window_sides(bboxes: Iterable[tuple[int, int, int, int]],
     return smallest, largest
 
 
-def _check_size_range(value, name: str = "size_range") -> tuple[float, float]:
+def check_size_range(value, name: str = "size_range") -> tuple[float, float]:
     """``value`` as a (low, high) pair with 0 < low <= 1 <= high, else a ParameterError."""
     try:
         lo, hi = (float(v) for v in value)
@@ -531,9 +531,9 @@ class ObjectLearner:
     memory : Memory
         Where fragments, groups and detectors are kept; detectors already stored in it
         are loaded, so a reopened memory recognises what it learned before. Its grouper
-        groups the fragments: ``Memory(path, grouper=grouper_for(config))``
+        groups the fragments: ``Memory(path, new_grouper=grouper_for(config))``
         (:func:`curiosa.grouping.grouper_for`) gives a new memory the grouping measured
-        with ``config``, as ``learn-objects`` does.
+        with ``config`` and lets a reopened one keep its own, as ``learn-objects`` does.
     min_members : int, default 5
         A group gets a detector once it has this many fragments.
     method : {"sift", "lite", "orb"}, default "sift"
@@ -681,7 +681,7 @@ class ObjectLearner:
         self.cascade_stages = check_int(cascade_stages, "cascade_stages", 1, optional=True)
         self.cascade_link = bool(cascade_link)
         self.cascade_size_range = (None if cascade_size_range is None
-                                   else _check_size_range(cascade_size_range,
+                                   else check_size_range(cascade_size_range,
                                                           "cascade_size_range"))
         self.cascade_object_box = bool(cascade_object_box)
         self.keypoints_first = bool(keypoints_first)

@@ -200,6 +200,11 @@ class Memory:
     grouper : FragmentGrouper, optional
         Thresholds for a *new* memory (stored in the file). A reopened memory uses its
         stored thresholds; passing a grouper with different ones is an error.
+    new_grouper : FragmentGrouper, optional
+        Thresholds for a new memory only, when ``grouper`` is not given: a reopened
+        memory keeps its own without complaint (what ``learn-objects`` passes: the
+        configuration's grouper, :func:`curiosa.grouping.grouper_for`). Without either,
+        a new memory gets :class:`FragmentGrouper`'s defaults.
     synchronous : {"NORMAL", "FULL"}
         SQLite durability (see the module docs).
 
@@ -211,7 +216,8 @@ class Memory:
     """
 
     def __init__(self, path: str | os.PathLike, grouper: FragmentGrouper | None = None,
-                 synchronous: str = "NORMAL") -> None:
+                 synchronous: str = "NORMAL",
+                 new_grouper: FragmentGrouper | None = None) -> None:
         self.path = Path(path)
         if synchronous not in ("NORMAL", "FULL"):
             raise ValueError(f"synchronous must be 'NORMAL' or 'FULL', got {synchronous!r}")
@@ -228,14 +234,15 @@ class Memory:
         except sqlite3.Error as exc:
             raise MemoryFileError(f"{self.path}: cannot open ({exc})") from None
         try:
-            self._setup(grouper, synchronous)
+            self._setup(grouper, synchronous, new_grouper)
         except BaseException:
             self._con.close()
             self._con = None
             raise
         self.created = new
 
-    def _setup(self, grouper: FragmentGrouper | None, synchronous: str) -> None:
+    def _setup(self, grouper: FragmentGrouper | None, synchronous: str,
+               new_grouper: FragmentGrouper | None) -> None:
         self._con.execute("PRAGMA journal_mode=WAL")
         self._con.execute(f"PRAGMA synchronous={synchronous}")
         self._con.execute("PRAGMA foreign_keys=ON")
@@ -246,8 +253,9 @@ class Memory:
         if grouper is not None:
             wanted = {k: v for k, v in grouper.get_params().items() if k != "keep_pixels"}
         if stored is None:
-            wanted = wanted or {k: v for k, v in FragmentGrouper().get_params().items()
-                                if k != "keep_pixels"}
+            if wanted is None:  # (a grouper without groups is falsy: it has a len)
+                first = FragmentGrouper() if new_grouper is None else new_grouper
+                wanted = {k: v for k, v in first.get_params().items() if k != "keep_pixels"}
             with self._tx():
                 self._set_meta("grouper", json.dumps(wanted))
         else:

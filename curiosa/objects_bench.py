@@ -684,8 +684,8 @@ def _cascade_measures(grouper, big, learn_scenes, tests, learned, params, keypoi
 
 def _run_pipeline(kind, learn_scenes, tests, learned, views, config, p, min_members,
                   methods, progress, cascade_params: dict | None = None,
-                  cascade_kw: dict | None = None, t_chroma: float = 0.35):
-    grouper = FragmentGrouper(t_chroma=t_chroma)
+                  cascade_kw: dict | None = None, grouping: dict | None = None):
+    grouper = FragmentGrouper(**(grouping or {}))
     labels: dict[int, list[int]] = {}
     ok = strict = 0
     ms = []
@@ -1125,6 +1125,14 @@ def _photo_textured_pct(det_results: dict, labels: list[int]) -> dict:
     return {"detection_pct": round(100.0 * hits / max(n, 1), 2), "objects": len(labels)}
 
 
+def _grouping_text(protocol: dict) -> str:
+    """The grouping's thresholds as the protocol line names them (runs from before session
+    23 recorded t_chroma only)."""
+    g = protocol.get("grouping") or {"t_chroma": protocol.get("t_chroma", 0.35)}
+    return ", ".join(f"{k} = {g[k]:g}" for k in ("t_area", "t_aspect", "t_chroma",
+                                                  "t_uniformity") if k in g)
+
+
 def run_objects_bench(coil, backgrounds, n_objects: int = 20, n_scale: int = 50,
                       seed: int = 0, config: str = "robot-mbd", p: float = 0.4,
                       out="bench/results", min_members: int = 5, n_negatives: int = 100,
@@ -1148,8 +1156,8 @@ def run_objects_bench(coil, backgrounds, n_objects: int = 20, n_scale: int = 50,
     runs on the frame shrunk to 320 x 240 and the detectors on the full frame (the
     composites are 320 x 240 only: COIL's views are 128 x 128).
     ``t_chroma``: the grouping's chromaticity threshold; None: the one that goes with
-    ``config`` (:func:`curiosa.grouping.grouper_for`: 0.25 for ``robot-mbd``, else the
-    thesis's 0.35).
+    ``config``. The grouping's thresholds are :func:`curiosa.grouping.grouper_for`'s
+    (for ``robot-mbd`` t_chroma 0.25 and t_area 2, else the thesis's).
 
     ``cascades``: also train a Viola–Jones cascade for every detector group of the full
     pipeline (``cascade_groups="all"``, as the learning loop does) or for each learned
@@ -1174,7 +1182,8 @@ def run_objects_bench(coil, backgrounds, n_objects: int = 20, n_scale: int = 50,
                                  f"{cascade_groups!r}")
         if workers is not None and workers < 0:
             raise ParameterError(f"workers must be >= 0, got {workers}")
-    t_chroma = grouper_for(config, t_chroma).t_chroma  # named now, checked
+    grouping = {k: v for k, v in grouper_for(config, t_chroma).get_params().items()
+                if k != "keep_pixels"}  # named now, checked
     t_start = time.perf_counter()
     cv2.setRNGSeed(seed)  # RANSAC; FLANN's randomised trees
     if world == "coil":
@@ -1191,7 +1200,7 @@ def run_objects_bench(coil, backgrounds, n_objects: int = 20, n_scale: int = 50,
             "test_scenes": len(tests), "negative_scenes": n_negatives,
             "config": config, "p": p, "min_members": min_members,
             "backgrounds": [str(b) for b in backgrounds], "frame": list(frame),
-            "world": world, "t_chroma": t_chroma,
+            "world": world, "t_chroma": grouping["t_chroma"], "grouping": grouping,
         }
     }
     if cp is not None:
@@ -1200,11 +1209,11 @@ def run_objects_bench(coil, backgrounds, n_objects: int = 20, n_scale: int = 50,
     full, grouper, labels, dets, cascade_shown = _run_pipeline(
         "full", learn_scenes, tests, learned, views, config, p, min_members, methods,
         progress, cp, dict(groups=cascade_groups, workers=workers, scheduler=scheduler),
-        t_chroma)
+        grouping)
     results["full"] = full
     oracle, ogrouper, olabels, odets, _ = _run_pipeline("oracle", learn_scenes, tests, learned,
                                                      views, config, p, min_members, methods,
-                                                     progress, t_chroma=t_chroma)
+                                                     progress, grouping=grouping)
     results["oracle_extraction"] = oracle
     if world == "sim":  # the catalogue knows which objects carry a photograph
         photo = sim_photo_textured(n_objects, n_objects, seed)
@@ -1284,7 +1293,7 @@ def _markdown(r: dict, methods) -> str:
         f"scenes (held-out views 10°+40°k, other "
         f"{'wall photographs' if sim else 'backgrounds'}; {pr['negative_scenes']} without "
         f"any learned object); perception config `{pr['config']}`, p = {pr['p']}; grouping "
-        f"t_chroma = {pr.get('t_chroma', 0.35)}; a detector per group with >= "
+        f"{_grouping_text(pr)}; a detector per group with >= "
         f"{pr['min_members']} fragments.",
         f"- machine: {r['machine']}; total {r['seconds']} s.",
         "",

@@ -247,8 +247,10 @@ def test_grouper_for_a_configuration():
     from curiosa.config import resolve_config
     from curiosa.grouping import grouper_for
 
-    assert grouper_for("robot-mbd").t_chroma == 0.25
-    assert grouper_for("tabletop").t_chroma == grouper_for("thesis").t_chroma == 0.35
+    assert grouper_for("robot-mbd").get_params() == {
+        **FragmentGrouper().get_params(), "t_chroma": 0.25, "t_area": 2.0}
+    assert grouper_for("tabletop").get_params() == grouper_for("thesis").get_params() == (
+        FragmentGrouper().get_params())
     assert grouper_for(resolve_config("robot-mbd")).t_chroma == 0.35  # no name, no choice
     assert grouper_for("robot-mbd", t_chroma=0.3, t_area=5.0).get_params() == {
         **FragmentGrouper().get_params(), "t_chroma": 0.3, "t_area": 5.0}

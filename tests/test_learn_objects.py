@@ -117,8 +117,8 @@ def test_cli_images_then_continue(tmp_path, frames):
     assert "(10 already in memory)" in p.stdout
     with Memory(mem) as m:
         assert m.n_steps == 10
-        # made with robot-mbd (the default for images): its grouping's colour threshold
-        assert m.grouper.t_chroma == 0.25
+        # made with robot-mbd (the default for images): its grouping's thresholds
+        assert (m.grouper.t_chroma, m.grouper.t_area) == (0.25, 2.0)
     # another threshold cannot continue this memory, which is left as it was
     p = run("learn-objects", "--images", str(folder), "--memory", str(mem), "-q",
             "--t-chroma", "0.35")

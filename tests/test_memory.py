@@ -187,6 +187,11 @@ def test_newer_schema_and_other_thresholds_refused(tmp_path):
         Memory(path, grouper=FragmentGrouper(t_chroma=0.5))
     with Memory(path) as mem:
         assert mem.grouper.t_chroma == 0.3
+    # new_grouper is for a new memory only: this one keeps its own thresholds
+    with Memory(path, new_grouper=FragmentGrouper(t_chroma=0.5)) as mem:
+        assert mem.grouper.t_chroma == 0.3
+    with Memory(tmp_path / "new.mem", new_grouper=FragmentGrouper(t_chroma=0.5)) as mem:
+        assert mem.grouper.t_chroma == 0.5
     con = sqlite3.connect(path)
     con.execute(f"PRAGMA user_version={SCHEMA_VERSION + 1}")
     con.close()

@@ -174,13 +174,12 @@ def learn_objects_command(
     size_range = _size_range(cascade_size_range)
     if config is None:
         config = "tabletop" if sim is not None else "robot-mbd"
-    grouper = None  # an existing memory continues with the thresholds it was made with
-    if t_chroma is not None or not (memory.exists() and memory.stat().st_size > 0):
-        from ..grouping import grouper_for
+    from ..grouping import grouper_for
 
-        grouper = grouper_for(config, t_chroma)
-    # first: a foreign or damaged file is refused before any work
-    mem = Memory(memory, grouper=grouper)
+    # first: a foreign or damaged file is refused before any work; an existing memory
+    # continues with the thresholds it was made with, unless --t-chroma asks otherwise
+    mem = Memory(memory, grouper=None if t_chroma is None else grouper_for(config, t_chroma),
+                 new_grouper=grouper_for(config))
     try:
         _learn(mem, memory, images, video, camera, out, min_members, method, p, config,
                every, max_frames, budget_ms, quiet, cascade, (sim, sim_photos, seed, frame),
@@ -193,19 +192,18 @@ def learn_objects_command(
 
 
 def _size_range(text: str) -> tuple[float, float] | None:
-    """``--cascade-size-range``: "LOW,HIGH" as a pair, "0" as None."""
+    """``--cascade-size-range``: "LOW,HIGH" as a pair (checked by
+    :func:`curiosa.learning.check_size_range`), "0" as None."""
     from ..errors import ParameterError
+    from ..learning import check_size_range
 
     if text.strip() == "0":
         return None
     try:
-        lo, hi = (float(v) for v in text.split(","))
-    except ValueError:
-        lo = hi = float("nan")
-    if not 0.0 < lo <= 1.0 <= hi:
+        return check_size_range(text.split(","), "--cascade-size-range")
+    except ParameterError:  # reworded for the command line
         raise ParameterError("--cascade-size-range must be LOW,HIGH with 0 < LOW <= 1 <= "
-                             f"HIGH (e.g. 0.5,2), or 0 for every size; got {text!r}")
-    return lo, hi
+                             f"HIGH (e.g. 0.5,2), or 0 for every size; got {text!r}") from None
 
 
 def _frames_from_sim(n: int, photos: Path, seed: int, every: int,
