@@ -682,7 +682,7 @@ class ObjectLearner:
         self.cascade_link = bool(cascade_link)
         self.cascade_size_range = (None if cascade_size_range is None
                                    else check_size_range(cascade_size_range,
-                                                          "cascade_size_range"))
+                                                         "cascade_size_range"))
         self.cascade_object_box = bool(cascade_object_box)
         self.keypoints_first = bool(keypoints_first)
         self.cascade_params = (check_cascade_params(cascade_params) if self.cascade

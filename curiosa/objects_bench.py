@@ -95,6 +95,7 @@ import cv2
 import numpy as np
 from threadpoolctl import threadpool_limits  # a dependency of scikit-learn
 
+from .config import resolve_config
 from .detectors.keypoints import (
     KeypointDetector,
     draw_detections,
@@ -1134,7 +1135,7 @@ def _grouping_text(protocol: dict) -> str:
 
 
 def run_objects_bench(coil, backgrounds, n_objects: int = 20, n_scale: int = 50,
-                      seed: int = 0, config: str = "robot-mbd", p: float = 0.4,
+                      seed: int = 0, config: str | None = None, p: float = 0.4,
                       out="bench/results", min_members: int = 5, n_negatives: int = 100,
                       methods=("sift", "lite", "orb"), progress: bool = True,
                       world: str = "coil", cascades: bool = False,
@@ -1155,6 +1156,8 @@ def run_objects_bench(coil, backgrounds, n_objects: int = 20, n_scale: int = 50,
     ``frame``: the simulator camera's (width, height); above 320 x 240 the perception
     runs on the frame shrunk to 320 x 240 and the detectors on the full frame (the
     composites are 320 x 240 only: COIL's views are 128 x 128).
+    ``config``: the perception configuration; None: ``robot-mbd`` for the composites,
+    ``tabletop`` for the simulator (as ``learn-objects`` chooses).
     ``t_chroma``: the grouping's chromaticity threshold; None: the one that goes with
     ``config``. The grouping's thresholds are :func:`curiosa.grouping.grouper_for`'s
     (for ``robot-mbd`` t_chroma 0.25 and t_area 2, else the thesis's).
@@ -1182,6 +1185,9 @@ def run_objects_bench(coil, backgrounds, n_objects: int = 20, n_scale: int = 50,
                                  f"{cascade_groups!r}")
         if workers is not None and workers < 0:
             raise ParameterError(f"workers must be >= 0, got {workers}")
+    if config is None:
+        config = "tabletop" if world == "sim" else "robot-mbd"
+    resolve_config(config)  # an unknown name is refused now, not after the scenes
     grouping = {k: v for k, v in grouper_for(config, t_chroma).get_params().items()
                 if k != "keep_pixels"}  # named now, checked
     t_start = time.perf_counter()

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from curiosa.errors import CuriosaError, DatasetError, ParameterError
+from curiosa.grouping import FragmentGrouper
 from curiosa.robot import (
     Body,
     BodyError,
@@ -190,6 +191,12 @@ def test_sim_bench_end_to_end(tmp_path, monkeypatch):
     saved = json.loads((tmp_path / "objects-sim.json").read_text())
     assert saved["protocol"]["world"] == "sim" and "frame_budget" not in saved
     assert saved["protocol"]["learning_scenes"] == 36 and saved["protocol"]["test_scenes"] == 22
+    # the simulator's configuration (tabletop) and its grouping (the thesis's), recorded
+    assert saved["protocol"]["config"] == "tabletop"
+    thesis = {k: v for k, v in FragmentGrouper().get_params().items() if k != "keep_pixels"}
+    assert saved["protocol"]["grouping"] == thesis
+    assert "grouping t_area = 10, t_aspect = 0.3, t_chroma = 0.35, t_uniformity = 0.02" in (
+        tmp_path / "objects-sim.md").read_text()
     full, oracle = r["full"], r["oracle_extraction"]
     assert full["extraction_iou50_pct"] >= 50  # a table scene is easier than a collage
     assert oracle["grouping"]["right_group_pct"] >= 90
@@ -258,6 +265,9 @@ def test_sim_bench_end_to_end(tmp_path, monkeypatch):
     with pytest.raises(ParameterError, match="cascade_groups"):
         run_objects_bench(coil=None, backgrounds=[], world="sim", out=tmp_path, cascades=True,
                           cascade_groups="biggest")
+    with pytest.raises(ParameterError, match="unknown configuration 'tabeltop'"):
+        run_objects_bench(coil=None, backgrounds=[], world="sim", out=tmp_path,
+                          config="tabeltop")
 
 
 @pytest.mark.parametrize("groups", ["linked", "sets"])

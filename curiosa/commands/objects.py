@@ -316,12 +316,15 @@ def bench_objects_command(
     scale_objects: Annotated[int, typer.Option(help="Objects learned for the 33 ms "
                                                "frame-budget test.")] = 50,
     seed: Annotated[int, typer.Option(help="Random seed (scenes, objects, backgrounds).")] = 0,
-    config: Annotated[str, typer.Option(help="Perception parameters (robot-mbd, robot, "
-                                        "tabletop, default, thesis).")] = "robot-mbd",
+    config: Annotated[str | None, typer.Option(
+        help="Perception parameters (robot-mbd, robot, tabletop, default, thesis). "
+        "Default: robot-mbd for the composites, tabletop for --world sim.",
+        show_default=False)] = None,
     p: Annotated[float, typer.Option("--p", help="Visual attention scale.")] = 0.4,
     t_chroma: Annotated[float | None, typer.Option(
         help="Grouping's chromaticity threshold (0-1]. Default: 0.25 with robot-mbd, the "
-        "thesis's 0.35 otherwise.", show_default=False)] = None,
+        "thesis's 0.35 otherwise (robot-mbd also takes areas within 2x, the thesis 10x).",
+        show_default=False)] = None,
     out: Annotated[Path, typer.Option(help="Results folder.")] = Path("bench/results"),
     quick: Annotated[bool, typer.Option(help="Small run (5 objects) to check the "
                                         "pipeline; writes to OUT/objects-quick.")] = False,
