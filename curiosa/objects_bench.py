@@ -1127,11 +1127,10 @@ def _photo_textured_pct(det_results: dict, labels: list[int]) -> dict:
 
 
 def _grouping_text(protocol: dict) -> str:
-    """The grouping's thresholds as the protocol line names them (runs from before session
-    23 recorded t_chroma only)."""
-    g = protocol.get("grouping") or {"t_chroma": protocol.get("t_chroma", 0.35)}
+    """The grouping's thresholds as the protocol line names them."""
+    g = protocol["grouping"]
     return ", ".join(f"{k} = {g[k]:g}" for k in ("t_area", "t_aspect", "t_chroma",
-                                                  "t_uniformity") if k in g)
+                                                  "t_uniformity"))
 
 
 def run_objects_bench(coil, backgrounds, n_objects: int = 20, n_scale: int = 50,
