@@ -195,7 +195,7 @@ def _rescan(image, labels, sal, cfg, keep, seg_mean, cnt, others, frags):
             break
         keep = keep | more
         found = list(frags)
-        for f in _fragments_from_selection(image, labels, sal, keep, cfg, seg_mean)[0]:
+        for f in _fragments_from_selection(image, labels, sal, keep, cfg, seg_mean, cnt)[0]:
             if not any(_same_fragment(f, g) for g in found):
                 frags.append(f)
     return keep
@@ -227,20 +227,36 @@ def _link(parent, a, b):
     return min(ra, rb)
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _add_pair(codes, nc, last, a, b, nlab):
+    """Write the code of the label pair (a, b) unless it is the one written last (a pair
+    recurs all along its boundary); return the new count and last code."""
+    c = min(a, b) * nlab + max(a, b)
+    if c != last:
+        codes[nc] = c
+        nc += 1
+    return nc, c
+
+
 @numba.njit(cache=True, nogil=True)
-def _selection_components(labels, keep, sal):
+def _selection_components(labels, keep, sal, with_pairs=False):
     """8-connected components of the kept segments, computed on the segment graph.
 
     A segment is connected, so two kept segments lie in one component exactly when a
     chain of 8-adjacent kept segments joins them: a union–find over labels replaces the
     pixel labelling. Returns the component image (int32, 0 outside the selection,
     components numbered from 1 in raster order of their first pixel, like OpenCV), each
-    label's component, and per component its area, saliency sum and bounding box
-    ``(x0, y0, x1, y1)``, inclusive.
+    label's component, per component its area, saliency sum and bounding box
+    ``(x0, y0, x1, y1)``, inclusive, and the pairs of 8-adjacent kept labels, each once,
+    as codes ``a * n_labels + b`` (a < b, sorted; the split's graph, :func:`_split_boxed`;
+    empty unless ``with_pairs``).
     """
     h, w = labels.shape
     nlab = keep.size
     parent = np.arange(nlab)
+    codes = np.empty(4 * h * w if with_pairs else 0, np.int64)
+    nc = 0
+    last = np.int64(-1)  # runs of one pair along a boundary are written once
     for y in range(h):
         for x in range(w):
             a = labels[y, x]
@@ -252,6 +268,8 @@ def _selection_components(labels, keep, sal):
                 b = labels[y, x + 1]
                 if b != a and keep[b]:
                     _link(parent, a, b)
+                    if with_pairs:
+                        nc, last = _add_pair(codes, nc, last, a, b, nlab)
             if y + 1 < h:
                 for dx in range(-1, 2):
                     xx = x + dx
@@ -259,6 +277,8 @@ def _selection_components(labels, keep, sal):
                         b = labels[y + 1, xx]
                         if b != a and keep[b]:
                             _link(parent, a, b)
+                            if with_pairs:
+                                nc, last = _add_pair(codes, nc, last, a, b, nlab)
     comp_of = np.zeros(nlab, np.int32)
     root_id = np.zeros(nlab, np.int32)
     n = 0
@@ -293,7 +313,56 @@ def _selection_components(labels, keep, sal):
                 box[c, 2] = x
             if y > box[c, 3]:
                 box[c, 3] = y
-    return comp, comp_of, area[: n + 1], ssum[: n + 1], box[: n + 1]
+    return comp, comp_of, area[: n + 1], ssum[: n + 1], box[: n + 1], np.unique(codes[:nc])
+
+
+@numba.njit(cache=True, nogil=True)
+def _split_level(mean, cnt, ea, eb, step, min_px):
+    """The level search of :func:`_split` on a graph of nodes (each with its mean
+    saliency ``mean`` and pixel count ``cnt``) and edges ``ea[i]``–``eb[i]`` (each pair
+    once): the threshold is raised from the least salient node in steps of ``step`` until
+    the nodes above it no longer form exactly one part larger than ``min_px``.
+
+    Returns ``(t, npart, part, size)``: the last level tried, the number of parts larger
+    than ``min_px`` there (< 2: the graph does not fall apart; 0 also when no level was
+    tried), the union–find of the nodes above ``t`` (a part's root is the node ``k`` with
+    ``part[k] == k``) and each root's pixel count.
+    """
+    nn = mean.size
+    vals = np.unique(mean)
+    t = max(vals[0], 1e-3)
+    top = vals[-1]
+    seen = -np.inf  # the last level whose parts were counted
+    npart = 0
+    part = np.arange(nn)
+    size = np.zeros(nn, np.int64)
+    while t * step < top:
+        t *= step
+        changed = False
+        for v in vals:
+            if v > seen and v <= t:
+                changed = True
+                break
+        if not changed:
+            continue  # no node dropped out since `seen`: the parts are unchanged
+        seen = t
+        for k in range(nn):
+            part[k] = k
+            size[k] = 0
+        for e in range(ea.size):
+            a, b = ea[e], eb[e]
+            if mean[a] > t and mean[b] > t:
+                _link(part, a, b)
+        for k in range(nn):
+            if mean[k] > t:
+                size[_find(part, k)] += cnt[k]
+        npart = 0
+        for k in range(nn):
+            if mean[k] > t and part[k] == k and size[k] > min_px:
+                npart += 1
+        if npart != 1:
+            break
+    return t, npart, part, size
 
 
 @numba.njit(cache=True, nogil=True)
@@ -309,13 +378,18 @@ def _split_seeds(m, lab, seg_mean, step, min_px):
     0 elsewhere) and n; n < 2 means ``m`` does not fall apart.
     """
     h, w = m.shape
+    npx = 0
+    for y in range(h):
+        for x in range(w):
+            if m[y, x]:
+                npx += 1
     # One raster pass: provisional run ids (1-based) joined by a union-find when two
     # earlier neighbours of one label meet, and the pairs of neighbours of two labels.
     prov = np.zeros((h, w), np.int32)
-    parent = np.zeros(h * w + 1, np.int32)  # a run per pixel at worst
-    pcnt = np.zeros(h * w + 1, np.int64)
-    ea = np.empty(4 * h * w, np.int32)
-    eb = np.empty(4 * h * w, np.int32)
+    parent = np.zeros(npx + 1, np.int32)  # a run per pixel at worst
+    pcnt = np.zeros(npx + 1, np.int64)
+    ea = np.empty(4 * npx, np.int32)
+    eb = np.empty(4 * npx, np.int32)
     other = np.empty(4, np.int32)
     ne = 0
     nprov = 0
@@ -381,39 +455,7 @@ def _split_seeds(m, lab, seg_mean, step, min_px):
     for e in range(ne):
         ea[e] = code[e] // nn
         eb[e] = code[e] % nn
-    vals = np.unique(mean[:nn])
-    t = max(vals[0], 1e-3)
-    top = vals[-1]
-    seen = -np.inf  # the last level whose parts were counted
-    npart = 0
-    part = np.arange(nn)
-    size = np.zeros(nn, np.int64)
-    while t * step < top:
-        t *= step
-        changed = False
-        for v in vals:
-            if v > seen and v <= t:
-                changed = True
-                break
-        if not changed:
-            continue  # no node dropped out since `seen`: the parts are unchanged
-        seen = t
-        for k in range(nn):
-            part[k] = k
-            size[k] = 0
-        for e in range(ne):
-            a, b = ea[e], eb[e]
-            if mean[a] > t and mean[b] > t:
-                _link(part, a, b)
-        for k in range(nn):
-            if mean[k] > t:
-                size[_find(part, k)] += cnt[k]
-        npart = 0
-        for k in range(nn):
-            if mean[k] > t and part[k] == k and size[k] > min_px:
-                npart += 1
-        if npart != 1:
-            break
+    t, npart, part, size = _split_level(mean[:nn], cnt[:nn], ea[:ne], eb[:ne], step, min_px)
     seeds = np.zeros((h, w), np.int32)
     if npart < 2:
         return seeds, npart
@@ -437,6 +479,53 @@ def _split_seeds(m, lab, seg_mean, step, min_px):
     return seeds, n
 
 
+@numba.njit(cache=True, nogil=True)
+def _split_seeds_graph(lab, segs, seg_mean, seg_cnt, ea, eb, step, min_px):
+    """:func:`_split_seeds` for a whole component, from the segment graph.
+
+    A component of the selection is a union of whole segments, and a segment is
+    8-connected, so its nodes are its segments ``segs`` (sorted label ids; ``seg_cnt``
+    their pixel counts) and its edges the 8-adjacent pairs ``ea``–``eb`` among them
+    (label ids, each pair once): the level search costs no pixel pass, and only a
+    component that falls apart is scanned, for its seeds. ``lab``: the label crop of the
+    component's box. Returns what :func:`_split_seeds` returns for the component's mask.
+    """
+    nn = segs.size
+    loc = np.full(seg_mean.size, -1, np.int64)
+    for i in range(nn):
+        loc[segs[i]] = i
+    mean = np.empty(nn, np.float64)
+    cnt = np.empty(nn, np.int64)
+    for i in range(nn):
+        mean[i] = seg_mean[segs[i]]
+        cnt[i] = np.int64(seg_cnt[segs[i]])
+    la = np.empty(ea.size, np.int64)
+    lb = np.empty(ea.size, np.int64)
+    for e in range(ea.size):
+        la[e] = loc[ea[e]]
+        lb[e] = loc[eb[e]]
+    t, npart, part, size = _split_level(mean, cnt, la, lb, step, min_px)
+    h, w = lab.shape
+    seeds = np.zeros((h, w), np.int32)
+    if npart < 2:
+        return seeds, npart
+    pid = np.zeros(nn, np.int32)
+    n = 0
+    for y in range(h):
+        for x in range(w):
+            k = loc[lab[y, x]]
+            if k < 0 or mean[k] <= t:
+                continue
+            r = _find(part, k)
+            if size[r] <= min_px:
+                continue
+            if pid[r] == 0:
+                n += 1
+                pid[r] = n
+            seeds[y, x] = pid[r]
+    return seeds, n
+
+
 def _split(m: np.ndarray, lab: np.ndarray, seg_mean: np.ndarray, step: float,
            min_px: float) -> list[np.ndarray]:
     """Split one component (``m``, bool, over the label crop ``lab``) into the objects it
@@ -447,13 +536,39 @@ def _split(m: np.ndarray, lab: np.ndarray, seg_mean: np.ndarray, step: float,
     larger than ``min_px`` stand apart, the component is cut: every pixel of it goes to
     the nearest part (so the less salient rims and bridges are shared out, not dropped)
     and each part is split in turn. A component that never falls apart is one object.
+    Returns the parts as masks of ``m``'s shape (:func:`_split_boxed` gives them cut to
+    their boxes).
     """
-    out, stack = [], [m]
+    out = []
+    for part, oy, ox in _split_boxed(m, lab, seg_mean, step, min_px):
+        full = np.zeros(m.shape, bool)
+        full[oy : oy + part.shape[0], ox : ox + part.shape[1]] = part
+        out.append(full)
+    return out
+
+
+def _split_boxed(m: np.ndarray, lab: np.ndarray, seg_mean: np.ndarray, step: float,
+                 min_px: float, graph: tuple | None = None
+                 ) -> list[tuple[np.ndarray, int, int]]:
+    """:func:`_split`, each part as ``(mask, y, x)``: its mask cut to its bounding box and
+    where that box lies in ``m``. Each part is split in turn within its own box, so the
+    deeper levels cost what the parts cover, not what the whole component's box does.
+    ``graph``: ``(segs, seg_cnt, ea, eb)`` when ``m`` is a whole component of the
+    selection, whose first level is then found on the segment graph
+    (:func:`_split_seeds_graph`); the parts cut segments, so they are searched by pixels.
+    """
+    out, stack = [], [(m, 0, 0)]
     while stack:
-        m = stack.pop()
-        seeds, n = _split_seeds(m, lab, seg_mean, float(step), float(min_px))
+        m, oy, ox = stack.pop()
+        sub = lab[oy : oy + m.shape[0], ox : ox + m.shape[1]]
+        if graph is not None:
+            seeds, n = _split_seeds_graph(sub, graph[0], seg_mean, graph[1], graph[2],
+                                          graph[3], float(step), float(min_px))
+            graph = None
+        else:
+            seeds, n = _split_seeds(m, sub, seg_mean, float(step), float(min_px))
         if n < 2:
-            out.append(m)
+            out.append((m, oy, ox))
             continue
         free = (seeds == 0).view(np.uint8)
         # nearest seed pixel of every pixel; its seed id is the part the pixel joins
@@ -462,7 +577,10 @@ def _split(m: np.ndarray, lab: np.ndarray, seg_mean: np.ndarray, step: float,
         ids = np.zeros(int(near.max()) + 1, np.int32)
         ids[near[free == 0]] = seeds[free == 0]
         grown = np.where(m, ids[near], 0)
-        stack.extend(grown == r for r in range(1, n + 1))
+        for r in range(1, n + 1):
+            part = grown == r
+            x, y, w, h = cv2.boundingRect(part.view(np.uint8))
+            stack.append((part[y : y + h, x : x + w], oy + y, ox + x))
     return out
 
 
@@ -521,37 +639,50 @@ def _compact(m: np.ndarray, lab: np.ndarray, radius: float, solidity: float,
 
 
 def _fragments_from_selection(
-    image, labels, sal, keep, cfg, seg_mean=None
+    image, labels, sal, keep, cfg, seg_mean=None, seg_cnt=None
 ) -> tuple[list[Fragment], np.ndarray]:
     """The fragments made of the kept segments (``keep``, bool per label) and the union of
-    those segments, (H, W) bool. ``seg_mean``: the segments' mean saliency, when known."""
+    those segments, (H, W) bool. ``seg_mean``, ``seg_cnt``: the segments' mean saliency
+    and pixel counts, when known."""
     h, w = labels.shape
     if not keep.any():
         return [], np.zeros((h, w), bool)
-    comp, comp_of, area, ssum, box = _selection_components(labels, keep, sal)
+    comp, comp_of, area, ssum, box, pairs = _selection_components(labels, keep, sal,
+                                                                   cfg.split > 0)
     min_px = max(1.0, cfg.min_area * h * w)
     if cfg.split <= 0:
         seg_mean = None
-    elif seg_mean is None:
-        _, seg_mean, _, _ = _segment_stats(labels, sal, keep.size)
+    elif seg_mean is None or seg_cnt is None:
+        seg_cnt, seg_mean, _, _ = _segment_stats(labels, sal, keep.size)
+    if seg_mean is not None:
+        # each component's segments and adjacent pairs (both labels of a pair lie in one)
+        pa, pb = pairs // keep.size, pairs % keep.size
+        order = np.argsort(comp_of[pa], kind="stable")
+        pa, pb = pa[order], pb[order]
+        pair_bounds = np.searchsorted(comp_of[pa], np.arange(area.size + 1))
+        segs_of = np.argsort(comp_of, kind="stable")  # label ids, ascending within one
+        seg_bounds = np.searchsorted(comp_of[segs_of], np.arange(area.size + 1))
     frags: list[Fragment] = []
     for k in range(1, area.size):
         if area[k] <= min_px:
             continue
         x0, y0, x1, y1 = (int(v) for v in box[k])
-        pieces = None
+        pieces = None  # (mask cut to its box, y, x within the component's box)
         lab_box = labels[y0 : y1 + 1, x0 : x1 + 1]
         sub = comp[y0 : y1 + 1, x0 : x1 + 1] == k if seg_mean is not None or (
             cfg.compact > 0) else None
         if seg_mean is not None:
-            pieces = _split(sub, lab_box, seg_mean, cfg.split, min_px)
+            pr = slice(pair_bounds[k], pair_bounds[k + 1])
+            graph = (segs_of[seg_bounds[k] : seg_bounds[k + 1]], seg_cnt, pa[pr], pb[pr])
+            pieces = _split_boxed(sub, lab_box, seg_mean, cfg.split, min_px, graph)
         whole = pieces is None or len(pieces) == 1
         if cfg.compact > 0:
             done = []
-            for pc in [sub] if whole else pieces:
-                cores = _compact(pc, lab_box, cfg.compact, cfg.compact_solidity, min_px,
-                                 cfg.compact_keep)
-                done.extend([pc] if cores is None else cores)
+            for pc, oy, ox in [(sub, 0, 0)] if whole else pieces:
+                cores = _compact(pc, lab_box[oy : oy + pc.shape[0], ox : ox + pc.shape[1]],
+                                 cfg.compact, cfg.compact_solidity, min_px, cfg.compact_keep)
+                done.extend([(pc, oy, ox)] if cores is None else
+                            [(c, oy, ox) for c in cores])
                 whole = whole and cores is None
             pieces = done
         if whole:
@@ -567,8 +698,10 @@ def _fragments_from_selection(
                 )
             )
             continue
-        for piece in pieces:
+        for piece, oy, ox in pieces:
             py, px = np.nonzero(piece)
+            py += oy
+            px += ox
             y, x = y0 + int(py.min()), x0 + int(px.min())
             ph, pw = int(py.max() - py.min()) + 1, int(px.max() - px.min()) + 1
             mask = np.zeros((h, w), bool)
@@ -623,7 +756,7 @@ def fragments_from_map(
             f"labels must be int32 and saliency float32 (got {labels.dtype}, {sal.dtype})"
         )
     keep, seg_mean, cnt, others = _select(labels, sal, cfg)
-    frags, selected = _fragments_from_selection(image, labels, sal, keep, cfg, seg_mean)
+    frags, selected = _fragments_from_selection(image, labels, sal, keep, cfg, seg_mean, cnt)
     if cfg.rescan:
         keep = _rescan(image, labels, sal, cfg, keep, seg_mean, cnt, others, frags)
         selected = keep[labels]

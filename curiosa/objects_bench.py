@@ -1142,7 +1142,7 @@ def run_objects_bench(coil, backgrounds, n_objects: int = 20, n_scale: int = 50,
                       workers: int | None = 0, scheduler: str | None = None,
                       learn_views: int = len(LEARN_ANGLES),
                       frame: tuple[int, int] = (320, 240),
-                      t_chroma: float | None = None) -> dict:
+                      t_chroma: float | None = None, t_area: float | None = None) -> dict:
     """Run the whole benchmark; write ``objects.md``, ``objects.json`` and
     ``objects_gallery.png`` to ``out`` (``objects-sim.*`` for ``world="sim"``); return
     the results (with a ``summary`` line).
@@ -1157,9 +1157,10 @@ def run_objects_bench(coil, backgrounds, n_objects: int = 20, n_scale: int = 50,
     composites are 320 x 240 only: COIL's views are 128 x 128).
     ``config``: the perception configuration; None: ``robot-mbd`` for the composites,
     ``tabletop`` for the simulator (as ``learn-objects`` chooses).
-    ``t_chroma``: the grouping's chromaticity threshold; None: the one that goes with
-    ``config``. The grouping's thresholds are :func:`curiosa.grouping.grouper_for`'s
-    (for ``robot-mbd`` t_chroma 0.25 and t_area 2, else the thesis's).
+    ``t_chroma``, ``t_area``: the grouping's chromaticity and area thresholds; None: the
+    ones that go with ``config``. The grouping's thresholds are
+    :func:`curiosa.grouping.grouper_for`'s (for ``robot-mbd`` t_chroma 0.25 and t_area
+    2, else the thesis's).
 
     ``cascades``: also train a Viola–Jones cascade for every detector group of the full
     pipeline (``cascade_groups="all"``, as the learning loop does) or for each learned
@@ -1187,7 +1188,8 @@ def run_objects_bench(coil, backgrounds, n_objects: int = 20, n_scale: int = 50,
     if config is None:
         config = "tabletop" if world == "sim" else "robot-mbd"
     resolve_config(config)  # an unknown name is refused now, not after the scenes
-    grouping = {k: v for k, v in grouper_for(config, t_chroma).get_params().items()
+    area = {} if t_area is None else {"t_area": t_area}
+    grouping = {k: v for k, v in grouper_for(config, t_chroma, **area).get_params().items()
                 if k != "keep_pixels"}  # named now, checked
     t_start = time.perf_counter()
     cv2.setRNGSeed(seed)  # RANSAC; FLANN's randomised trees

@@ -7,7 +7,13 @@ import cv2
 import numpy as np
 import pytest
 
-from curiosa.extraction import _segment_stats, _selection_components, _split_seeds
+from curiosa.extraction import (
+    _segment_stats,
+    _selection_components,
+    _split_boxed,
+    _split_seeds,
+    _split_seeds_graph,
+)
 from curiosa.segmentation import segment
 
 
@@ -30,7 +36,7 @@ def test_selection_components_match_opencv(seed):
     rng = np.random.default_rng(100 + seed)
     keep = rng.random(int(labels.max()) + 1) < 0.5
     sal = rng.random(labels.shape).astype(np.float32)
-    comp, comp_of, area, ssum, box = _selection_components(labels, keep, sal)
+    comp, comp_of, area, ssum, box, _ = _selection_components(labels, keep, sal)
     n, ref, stats, _ = cv2.connectedComponentsWithStats(
         keep[labels].view(np.uint8), connectivity=8
     )
@@ -43,6 +49,17 @@ def test_selection_components_match_opencv(seed):
         assert tuple(box[k]) == (x, y, x + w - 1, y + h - 1)
         assert ssum[k] == pytest.approx(float(sal[ref == k].astype(np.float64).sum()))
         assert np.flatnonzero(comp_of == k).tolist() == np.unique(labels[ref == k]).tolist()
+    # the pairs of 8-adjacent kept labels, each once (the split's graph)
+    _, _, _, _, _, codes = _selection_components(labels, keep, sal, True)
+    nlab = keep.size
+    want = set()
+    h, w = labels.shape
+    for dy, dx in ((0, 1), (1, -1), (1, 0), (1, 1)):
+        a = labels[: h - dy, max(0, -dx) : w - max(0, dx)]
+        b = labels[dy:, max(0, dx) : w + min(0, dx)]
+        sel = (a != b) & keep[a] & keep[b]
+        want |= set((np.minimum(a, b) * nlab + np.maximum(a, b))[sel].tolist())
+    assert codes.tolist() == sorted(want)
 
 
 def _split_seeds_reference(m, lab, seg_mean, step, min_px):
@@ -80,6 +97,41 @@ def test_split_seeds_match_the_pixel_search(seed):
     want, n_ref = _split_seeds_reference(m, labels, seg_mean, 1.15, 20.0)
     assert n == n_ref or (n < 2 and n_ref < 2)
     np.testing.assert_array_equal(got, want)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_split_seeds_on_the_segment_graph_match_the_pixel_search(seed):
+    """A whole component (a union of whole segments): its level search on the segment
+    graph finds what the search over its pixels' runs does."""
+    labels = _labels(seed)
+    rng = np.random.default_rng(300 + seed)
+    keep = rng.random(int(labels.max()) + 1) < 0.7
+    sal = rng.random(labels.shape).astype(np.float32) * (keep[labels] * 0.8 + 0.2)
+    cnt, seg_mean, _, _ = _segment_stats(labels, sal, keep.size)
+    # segments of uneven saliency, so that components fall apart at some level
+    seg_mean = seg_mean * rng.choice([0.3, 1.0, 3.0], keep.size)
+    comp, comp_of, area, _, box, codes = _selection_components(labels, keep, sal, True)
+    pa, pb = codes // keep.size, codes % keep.size
+    n_split = 0
+    for k in range(1, area.size):
+        x0, y0, x1, y1 = box[k]
+        lab = labels[y0 : y1 + 1, x0 : x1 + 1]
+        m = comp[y0 : y1 + 1, x0 : x1 + 1] == k
+        mine = comp_of[pa] == k
+        got, n = _split_seeds_graph(lab, np.flatnonzero(comp_of == k), seg_mean, cnt,
+                                    pa[mine], pb[mine], 1.15, 5.0)
+        want, n_ref = _split_seeds(m, lab, seg_mean, 1.15, 5.0)
+        assert n == n_ref or (n < 2 and n_ref < 2)
+        np.testing.assert_array_equal(got, want)
+        n_split += n >= 2
+        # and the whole split, graph first then pixels, as without the graph
+        graph = (np.flatnonzero(comp_of == k), cnt, pa[mine], pb[mine])
+        boxed = _split_boxed(m, lab, seg_mean, 1.15, 5.0, graph)
+        plain = _split_boxed(m, lab, seg_mean, 1.15, 5.0)
+        assert len(boxed) == len(plain)
+        for (p, py, px), (q, qy, qx) in zip(boxed, plain, strict=True):
+            assert (py, px) == (qy, qx) and np.array_equal(p, q)
+    assert n_split >= 1  # the test saw components fall apart
 
 
 def test_split_seeds_survive_a_run_per_pixel():

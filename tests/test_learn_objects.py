@@ -126,6 +126,20 @@ def test_cli_images_then_continue(tmp_path, frames):
     assert "'t_chroma': 0.25" in p.stderr
     with Memory(mem) as m:
         assert m.n_steps == 10 and m.grouper.t_chroma == 0.25
+    p = run("learn-objects", "--images", str(folder), "--memory", str(mem), "-q",
+            "--t-area", "3")
+    assert p.returncode == 2 and "'t_area': 2.0" in p.stderr
+    # its own thresholds, named, continue it
+    p = run("learn-objects", "--images", str(folder), "--memory", str(mem), "-q",
+            "--t-area", "2", "--t-chroma", "0.25")
+    assert p.returncode == 0, p.stderr
+    assert "(10 already in memory)" in p.stdout
+    # a new memory takes what is asked, the rest from its configuration
+    p = run("learn-objects", "--images", str(folder), "--memory", str(tmp_path / "b.mem"),
+            "-q", "--t-area", "4", "--max-frames", "1")
+    assert p.returncode == 0, p.stderr
+    with Memory(tmp_path / "b.mem") as m:
+        assert (m.grouper.t_chroma, m.grouper.t_area, m.n_steps) == (0.25, 4.0, 1)
 
 
 def test_cli_video(tmp_path, frames):
@@ -169,6 +183,9 @@ def test_cli_errors(tmp_path):
     p = run("learn-objects", "--images", str(tmp_path), "--memory", str(tmp_path / "c.mem"),
             "--t-chroma", "1.5")
     assert p.returncode == 2 and "t_chroma must be in (0, 1]" in p.stderr
+    p = run("learn-objects", "--images", str(tmp_path), "--memory", str(tmp_path / "c.mem"),
+            "--t-area", "1")
+    assert p.returncode == 2 and "t_area must be > 1" in p.stderr
     assert not (tmp_path / "c.mem").exists()  # refused before anything is written
     assert "objects" in run("bench", "--help").stdout
 

@@ -268,6 +268,8 @@ def test_sim_bench_end_to_end(tmp_path, monkeypatch):
     with pytest.raises(ParameterError, match="unknown configuration 'tabeltop'"):
         run_objects_bench(coil=None, backgrounds=[], world="sim", out=tmp_path,
                           config="tabeltop")
+    with pytest.raises(ParameterError, match="t_area must be > 1"):
+        run_objects_bench(coil=None, backgrounds=[], world="sim", out=tmp_path, t_area=1.0)
 
 
 @pytest.mark.parametrize("groups", ["linked", "sets"])

@@ -84,6 +84,11 @@ def learn_objects_command(
         "frames per object; with 18, 0.35 gets more objects a detector), the thesis's "
         "0.35 otherwise. Taken when the memory is created; a memory keeps its own.",
         show_default=False)] = None,
+    t_area: Annotated[float | None, typer.Option(
+        help="Grouping: largest ratio (> 1) between a fragment's area and its group's "
+        "median at which it may join. Default: 2 with 'robot-mbd' (parts of an object "
+        "then stay out of its whole views' groups), the thesis's 10 otherwise. Taken when "
+        "the memory is created; a memory keeps its own.", show_default=False)] = None,
     every: Annotated[int, typer.Option(help="Video/camera: use every k-th frame.")] = 1,
     max_frames: Annotated[int | None, typer.Option(help="Stop after this many new "
                                                    "frames.")] = None,
@@ -176,9 +181,12 @@ def learn_objects_command(
         config = "tabletop" if sim is not None else "robot-mbd"
     from ..grouping import grouper_for
 
+    area = {} if t_area is None else {"t_area": t_area}
+    asked = t_chroma is not None or t_area is not None
     # first: a foreign or damaged file is refused before any work; an existing memory
-    # continues with the thresholds it was made with, unless --t-chroma asks otherwise
-    mem = Memory(memory, grouper=None if t_chroma is None else grouper_for(config, t_chroma),
+    # continues with the thresholds it was made with, unless --t-chroma or --t-area
+    # asks otherwise (then they must be its own)
+    mem = Memory(memory, grouper=grouper_for(config, t_chroma, **area) if asked else None,
                  new_grouper=grouper_for(config))
     try:
         _learn(mem, memory, images, video, camera, out, min_members, method, p, config,
@@ -323,8 +331,11 @@ def bench_objects_command(
     p: Annotated[float, typer.Option("--p", help="Visual attention scale.")] = 0.4,
     t_chroma: Annotated[float | None, typer.Option(
         help="Grouping's chromaticity threshold (0-1]. Default: 0.25 with robot-mbd, the "
-        "thesis's 0.35 otherwise (robot-mbd also takes areas within 2x, the thesis 10x).",
-        show_default=False)] = None,
+        "thesis's 0.35 otherwise.", show_default=False)] = None,
+    t_area: Annotated[float | None, typer.Option(
+        help="Grouping's area threshold (> 1: a fragment joins a group when its area is "
+        "within this factor of the group's median). Default: 2 with robot-mbd, the "
+        "thesis's 10 otherwise.", show_default=False)] = None,
     out: Annotated[Path, typer.Option(help="Results folder.")] = Path("bench/results"),
     quick: Annotated[bool, typer.Option(help="Small run (5 objects) to check the "
                                         "pipeline; writes to OUT/objects-quick.")] = False,
@@ -394,7 +405,7 @@ def bench_objects_command(
                             config=config, p=p, out=out, progress=True, world=world,
                             cascades=group_cascades, cascade_groups=cascade_groups,
                             workers=workers, scheduler=scheduler, learn_views=learn_views,
-                            frame=frame, t_chroma=t_chroma)
+                            frame=frame, t_chroma=t_chroma, t_area=t_area)
     typer.echo(res["summary"])
     if cascade_ids:
         from ..detectors.cascade import run_cascade_benchmark
