@@ -367,6 +367,7 @@ class FragmentGrouper:
         self.n_images_ = 0
         self._by_id: dict[int, Group] = {}
         self._next_id = 0
+        self._summary: dict | None = None  # the groups' summaries as arrays (_summaries)
 
     # -- parameters -----------------------------------------------------------------
     def get_params(self) -> dict:
@@ -391,12 +392,68 @@ class FragmentGrouper:
         return self._by_id[group_id]
 
     def _summaries(self):
+        """Every group's summary as arrays: area (G,), log aspect (G,), chromaticity
+        histogram (G, bins * bins) float32 and uniformity (G,).
+
+        Kept between calls, and a group's row recomputed only when its member count
+        changed (groups only grow): restacking thousands of 32 x 32 histograms for every
+        image cost more than comparing them.
+        """
         gs = self.groups_
-        area = np.array([g.area for g in gs])
-        asp = np.array([g.log_aspect for g in gs])
-        chroma = np.stack([g.chroma for g in gs]) if gs else np.zeros((0, self.bins, self.bins))
-        unif = np.array([g.uniformity for g in gs])
-        return area, asp, chroma, unif
+        ng, nb = len(gs), self.bins * self.bins
+        s = self._summary
+        if s is None or s["count"].size < ng:
+            cap = max(64, 2 * ng)
+            grown = {"count": np.full(cap, -1, np.int64), "area": np.zeros(cap),
+                     "aspect": np.zeros(cap), "chroma": np.zeros((cap, nb), np.float32),
+                     "uniformity": np.zeros(cap)}
+            if s is not None:
+                for k, v in s.items():
+                    grown[k][: v.shape[0]] = v
+            s = self._summary = grown
+        counts = np.fromiter(map(len, gs), np.int64, ng)
+        for j in np.flatnonzero(counts != s["count"][:ng]):
+            g = gs[j]
+            s["area"][j], s["aspect"][j] = g.area, g.log_aspect
+            s["chroma"][j] = g.chroma.reshape(-1)
+            s["uniformity"][j] = g.uniformity
+            s["count"][j] = counts[j]
+        return s["area"][:ng], s["aspect"][:ng], s["chroma"][:ng], s["uniformity"][:ng]
+
+    def _check_bins(self, d: Descriptor) -> None:
+        if d.chroma.shape != (self.bins, self.bins):
+            raise ParameterError(
+                f"descriptor has {d.chroma.shape} chromaticity bins; grouper uses "
+                f"{self.bins}"
+            )
+
+    def _distances(self, descriptors: Sequence[Descriptor]) -> np.ndarray:
+        """:meth:`match`'s ``dist`` alone, the same values: the chromaticity measure, the
+        costly one, is taken only against the groups the other three classifiers accept
+        (with t_area 2 a small share of them)."""
+        n, ng = len(descriptors), len(self.groups_)
+        dist = np.full((n, ng), np.inf)
+        if ng == 0 or n == 0:
+            return dist
+        area, asp, chroma, unif = self._summaries()
+        for i, d in enumerate(descriptors):
+            self._check_bins(d)
+            a_f = max(d.area, 1.0)
+            c1 = np.maximum(area, a_f) / np.maximum(np.minimum(area, a_f), 1.0)
+            c2 = np.abs(asp - d.log_aspect)
+            c4 = np.abs(unif - d.uniformity)
+            cand = np.flatnonzero((c1 < self.t_area) & (c2 < self.t_aspect)
+                                  & (c4 < self.t_uniformity))
+            if cand.size == 0:
+                continue
+            c3 = chroma_distance(d.chroma, chroma[cand])
+            ok = c3 < self.t_chroma
+            cand = cand[ok]
+            norm = np.stack([np.log(c1[cand]) / math.log(self.t_area),
+                             c2[cand] / self.t_aspect, c3[ok] / self.t_chroma,
+                             c4[cand] / self.t_uniformity], axis=1)
+            dist[i, cand] = np.sqrt((norm**2).sum(axis=1))
+        return dist
 
     def match(self, descriptors: Sequence[Descriptor]) -> tuple[np.ndarray, np.ndarray]:
         """Measures of each descriptor against each group, and who accepts whom.
@@ -417,11 +474,7 @@ class FragmentGrouper:
         area, asp, chroma, unif = self._summaries()
         t = self.thresholds
         for i, d in enumerate(descriptors):
-            if d.chroma.shape != (self.bins, self.bins):
-                raise ParameterError(
-                    f"descriptor has {d.chroma.shape} chromaticity bins; grouper uses "
-                    f"{self.bins}"
-                )
+            self._check_bins(d)
             meas[i] = measures(d, area, asp, chroma, unif)
         ok = (meas < t).all(axis=2)
         norm = np.stack(
@@ -473,12 +526,10 @@ class FragmentGrouper:
             raise ParameterError(f"{len(keys)} keys for {len(items)} fragments")
         image_id = f"#{self.n_images_}" if image_id is None else str(image_id)
         self.n_images_ += 1
-        descs = [it[0] for it in items]
-        dist, _ = self.match(descs)
+        dist = self._distances([it[0] for it in items])
         # groups that already hold a fragment of this image are closed to it
-        for j, g in enumerate(self.groups_):
-            if image_id in g.image_ids:
-                dist[:, j] = np.inf
+        closed = [j for j, g in enumerate(self.groups_) if image_id in g.image_ids]
+        dist[:, closed] = np.inf
         assigned: list[int | None] = [None] * len(items)
         while dist.size and np.isfinite(dist).any():
             i, j = np.unravel_index(int(np.argmin(dist)), dist.shape)
@@ -510,7 +561,7 @@ class FragmentGrouper:
     def predict(self, fragments: Iterable) -> list[int]:
         """Nearest accepting group of each fragment without changing anything (-1: none)."""
         descs = [self._descriptor(f)[0] for f in fragments]
-        dist, _ = self.match(descs)
+        dist = self._distances(descs)
         out = []
         for i in range(len(descs)):
             j = int(np.argmin(dist[i])) if dist.shape[1] else -1

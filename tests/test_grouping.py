@@ -8,6 +8,7 @@ from objects_support import OBJ_IDS, STREAM, fragment, view
 
 from curiosa.errors import ParameterError
 from curiosa.grouping import (
+    Descriptor,
     FragmentGrouper,
     Group,
     Member,
@@ -256,3 +257,38 @@ def test_grouper_for_a_configuration():
         **FragmentGrouper().get_params(), "t_chroma": 0.3, "t_area": 5.0}
     with pytest.raises(ParameterError, match="t_chroma"):
         grouper_for("robot-mbd", t_chroma=0.0)
+
+
+def _random_descriptor(rng, bins: int = 8) -> Descriptor:
+    chroma = rng.dirichlet(np.full(bins * bins, 0.3)).reshape(bins, bins).astype(np.float32)
+    lhist = rng.dirichlet(np.full(bins, 0.5)).astype(np.float32)
+    w, h = (int(v) for v in rng.integers(10, 60, 2))
+    return Descriptor(float(rng.integers(50, 3000)), w, h, chroma, lhist)
+
+
+def test_the_groupers_distances_are_the_four_measures_of_every_group():
+    """Kept summaries and the classifiers taken in turn give what the four measures of
+    each group's current summary give, image after image, and after a member is put
+    back from outside (the memory's restore)."""
+    rng = np.random.default_rng(5)
+    g = FragmentGrouper(t_area=2.0, t_aspect=0.5, t_chroma=0.6, t_uniformity=0.2, bins=8)
+
+    def reference(descs):
+        t = g.thresholds
+        out = np.full((len(descs), len(g)), np.inf)
+        for j, grp in enumerate(g.groups_):
+            for i, d in enumerate(descs):
+                m = measures(d, grp.area, grp.log_aspect, grp.chroma, grp.uniformity)
+                if (m < t).all():
+                    norm = np.r_[np.log(m[0]) / np.log(t[0]), m[1:] / t[1:]]
+                    out[i, j] = np.sqrt((norm**2).sum())
+        return out
+
+    for k in range(40):
+        descs = [_random_descriptor(rng) for _ in range(int(rng.integers(1, 5)))]
+        np.testing.assert_allclose(g._distances(descs), reference(descs), rtol=1e-12)
+        assert np.array_equal(g._distances(descs), g.match(descs)[0])
+        g.partial_fit(descs, k)
+        if k == 20:
+            g.restore_member(g.groups_[0].id, Member(_random_descriptor(rng), "restored"))
+    assert sum(len(grp) > 1 for grp in g.groups_) >= 5  # fragments did join groups
