@@ -689,19 +689,20 @@ def _run_pipeline(kind, learn_scenes, tests, learned, views, config, p, min_memb
     grouper = FragmentGrouper(**(grouping or {}))
     labels: dict[int, list[int]] = {}
     ok = strict = 0
-    ms = []
+    ms, cpu_ms = [], []
     it = learn_scenes
     if progress:
         from tqdm import tqdm
 
         it = tqdm(learn_scenes, desc=f"learning ({kind})", unit="frame", leave=False)
     for k, (s, _target) in enumerate(it):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         frags = extract_objects_scaled(s.image, p, config=config, max_side=PERCEPTION_SIDE
                                        ) if kind == "full" else [
             _oracle_fragment(s)]
         gids = grouper.partial_fit(frags, f"learn{k}")
         ms.append((time.perf_counter() - t0) * 1000.0)
+        cpu_ms.append((time.process_time() - c0) * 1000.0)  # a shared machine's load aside
         best_iou, best_strict = 0.0, False
         for f, gid in zip(frags, gids, strict=True):
             lab, iou, rec, prec = _label_fragment(f.mask, s)
@@ -715,6 +716,7 @@ def _run_pipeline(kind, learn_scenes, tests, learned, views, config, p, min_memb
         "extraction_iou50_pct": round(100.0 * ok / len(learn_scenes), 2),
         "extraction_whole_nothing_else_pct": round(100.0 * strict / len(learn_scenes), 2),
         "ms_per_frame_extract_and_group": round(float(np.mean(ms)), 1),
+        "cpu_ms_per_frame_extract_and_group": round(float(np.mean(cpu_ms)), 1),
     }
     gm, big = _group_metrics(grouper, labels, set(learned), min_members)
     res["grouping"] = gm
@@ -1323,6 +1325,9 @@ def _markdown(r: dict, methods) -> str:
     lines.append(f"| ms per frame, extraction + grouping | – | "
                  f"{f['ms_per_frame_extract_and_group']} | "
                  f"{o['ms_per_frame_extract_and_group']} |")
+    lines.append(f"| CPU ms per frame, extraction + grouping | – | "
+                 f"{f['cpu_ms_per_frame_extract_and_group']} | "
+                 f"{o['cpu_ms_per_frame_extract_and_group']} |")
     for m in methods:
         fd, od = f["detectors"][m], o["detectors"][m]
         thesis = "90.3 (SURF)"

@@ -199,6 +199,11 @@ def test_sim_bench_end_to_end(tmp_path, monkeypatch):
         tmp_path / "objects-sim.md").read_text()
     full, oracle = r["full"], r["oracle_extraction"]
     assert full["extraction_iou50_pct"] >= 50  # a table scene is easier than a collage
+    # wall and CPU time per frame (the CPU's is the machine's load aside)
+    assert 0 < full["cpu_ms_per_frame_extract_and_group"] < 10 * full[
+        "ms_per_frame_extract_and_group"]
+    assert "| CPU ms per frame, extraction + grouping | – |" in (
+        tmp_path / "objects-sim.md").read_text()
     assert oracle["grouping"]["right_group_pct"] >= 90
     assert oracle["grouping"]["objects_with_detector_group"] >= 1
     assert "--world sim" in (tmp_path / "objects-sim.md").read_text()
