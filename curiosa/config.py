@@ -263,8 +263,10 @@ ROBOT = replace(
 #: seeds 0 / 1 against 48.6 / 63.0 % (chosen on seeds 11 and 13: 67.5 / 67.6 % against
 #: 59.6 / 57.5 %). It costs time: over 300 frames of seed 11 in one process, each frame
 #: through both in turn, extraction took 32.1 against 10.3 ms per frame and grouping 16.2
-#: against 7.2 ms (more fragments, more groups); most of it is the split of the large
-#: components the second look selects.
+#: against 7.2 ms in session 22 (more fragments, more groups); most of it is the split of
+#: the large components the second look selects. Since session 24 the split finds its
+#: first level on the segment graph (17 % less CPU per frame, the same fragments) and the
+#: grouping compares colours only where the other classifiers accept (7 times less).
 ROBOT_MBD = replace(ROBOT, barrier=1.5, enhance=20.0, t_s=1.0, split=1.15, grey_chroma=8.0,
                     rescan=1)
 #: ``default`` for a robot looking at objects on a table (the simulator's world, and
