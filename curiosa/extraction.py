@@ -366,6 +366,31 @@ def _split_level(mean, cnt, ea, eb, step, min_px):
 
 
 @numba.njit(cache=True, nogil=True)
+def _paint_seeds(node, mean, t, part, size, min_px):
+    """The seed image of a level search (:func:`_split_level`): ``node`` (H, W) holds
+    each pixel's node (-1: none); the pixels of the nodes above ``t`` whose part is larger
+    than ``min_px`` get their part's id, 1..n in raster order of the part's first pixel.
+    Returns the seeds (int32) and n."""
+    h, w = node.shape
+    seeds = np.zeros((h, w), np.int32)
+    pid = np.zeros(mean.size, np.int32)
+    n = 0
+    for y in range(h):
+        for x in range(w):
+            k = node[y, x]
+            if k < 0 or mean[k] <= t:
+                continue
+            r = _find(part, k)
+            if size[r] <= min_px:
+                continue
+            if pid[r] == 0:
+                n += 1
+                pid[r] = n
+            seeds[y, x] = pid[r]
+    return seeds, n
+
+
+@numba.njit(cache=True, nogil=True)
 def _split_seeds(m, lab, seg_mean, step, min_px):
     """The first level at which ``m`` falls apart (see :func:`_split`), on a graph.
 
@@ -456,27 +481,14 @@ def _split_seeds(m, lab, seg_mean, step, min_px):
         ea[e] = code[e] // nn
         eb[e] = code[e] % nn
     t, npart, part, size = _split_level(mean[:nn], cnt[:nn], ea[:ne], eb[:ne], step, min_px)
-    seeds = np.zeros((h, w), np.int32)
     if npart < 2:
-        return seeds, npart
-    pid = np.zeros(nn, np.int32)
-    n = 0
+        return np.zeros((h, w), np.int32), npart
+    node = np.full((h, w), -1, np.int64)
     for y in range(h):
         for x in range(w):
-            q = prov[y, x]
-            if q == 0:
-                continue
-            k = node_of[q]
-            if mean[k] <= t:
-                continue
-            r = _find(part, k)
-            if size[r] <= min_px:
-                continue
-            if pid[r] == 0:
-                n += 1
-                pid[r] = n
-            seeds[y, x] = pid[r]
-    return seeds, n
+            if prov[y, x] != 0:
+                node[y, x] = node_of[prov[y, x]]
+    return _paint_seeds(node, mean[:nn], t, part, size, min_px)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -506,24 +518,13 @@ def _split_seeds_graph(lab, segs, seg_mean, seg_cnt, ea, eb, step, min_px):
         lb[e] = loc[eb[e]]
     t, npart, part, size = _split_level(mean, cnt, la, lb, step, min_px)
     h, w = lab.shape
-    seeds = np.zeros((h, w), np.int32)
     if npart < 2:
-        return seeds, npart
-    pid = np.zeros(nn, np.int32)
-    n = 0
+        return np.zeros((h, w), np.int32), npart
+    node = np.empty((h, w), np.int64)
     for y in range(h):
         for x in range(w):
-            k = loc[lab[y, x]]
-            if k < 0 or mean[k] <= t:
-                continue
-            r = _find(part, k)
-            if size[r] <= min_px:
-                continue
-            if pid[r] == 0:
-                n += 1
-                pid[r] = n
-            seeds[y, x] = pid[r]
-    return seeds, n
+            node[y, x] = loc[lab[y, x]]
+    return _paint_seeds(node, mean, t, part, size, min_px)
 
 
 def _split(m: np.ndarray, lab: np.ndarray, seg_mean: np.ndarray, step: float,
