@@ -1477,8 +1477,15 @@ def _markdown_tail(r: dict, methods, sim: bool) -> list[str]:
         extra += " --scale-objects 0"
     if list(pr.get("frame", (320, 240))) != [320, 240]:
         extra += f" --frame {pr['frame'][0]}x{pr['frame'][1]}"
-    if pr.get("config", "robot-mbd") != "robot-mbd":
-        extra += f" --config {pr['config']}"
+    config = pr.get("config", "robot-mbd")
+    if config != ("tabletop" if sim else "robot-mbd"):  # the command's default
+        extra += f" --config {config}"
+    if pr.get("p", 0.4) not in (0.4, None):  # (None, the learned scale: not a flag)
+        extra += f" --p {pr['p']:g}"
+    chosen = grouper_for(config)  # the thresholds that go with it, unless asked otherwise
+    for key, flag in (("t_chroma", "--t-chroma"), ("t_area", "--t-area")):
+        if key in pr.get("grouping", {}) and pr["grouping"][key] != getattr(chosen, key):
+            extra += f" {flag} {pr['grouping'][key]:g}"
     if "cascades" in f:
         extra += " --group-cascades"
         if pr.get("cascade_groups", "largest") != "all":

@@ -277,6 +277,24 @@ def test_sim_bench_end_to_end(tmp_path, monkeypatch):
         run_objects_bench(coil=None, backgrounds=[], world="sim", out=tmp_path, t_area=1.0)
 
 
+def test_the_bench_rerun_line_names_what_differs_from_the_command_defaults():
+    from curiosa.objects_bench import _markdown_tail
+
+    def rerun(sim, **protocol):
+        r = {"full": {"detectors": {"sift": {"per_object_hits": {}}}}, "frame_budget": {},
+             "protocol": {"seed": 0, "learn_views": [0] * 18, **protocol}}
+        return next(x for x in _markdown_tail(r, ["sift"], sim) if x.startswith("Re-run"))
+
+    thesis = {"t_chroma": 0.35, "t_area": 10.0}
+    assert rerun(True, config="tabletop", p=0.4, grouping=thesis) == (
+        "Re-run: `curiosa bench objects --world sim` (add `--quick` for a 5-object check).")
+    assert "--config robot-mbd" in rerun(True, config="robot-mbd", grouping={
+        "t_chroma": 0.25, "t_area": 2.0})
+    line = rerun(False, config="robot-mbd", p=0.2, grouping={"t_chroma": 0.3, "t_area": 2.0})
+    assert "--p 0.2 --t-chroma 0.3`" in line and "--config" not in line
+    assert "--t-area 3" in rerun(False, config="default", grouping={**thesis, "t_area": 3.0})
+
+
 @pytest.mark.parametrize("groups", ["linked", "sets"])
 def test_sim_bench_cascades_of_linked_groups(tmp_path, monkeypatch, groups):
     """`bench objects --group-cascades --cascade-groups linked`: each learned object's
