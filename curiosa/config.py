@@ -266,7 +266,7 @@ ROBOT = replace(
 #: against 7.2 ms in session 22 (more fragments, more groups); most of it is the split of
 #: the large components the second look selects. Since session 24 the split finds its
 #: first level on the segment graph (17 % less CPU per frame, the same fragments) and the
-#: grouping compares colours only where the other classifiers accept (7 times less).
+#: grouping compares colours only where the other classifiers accept (11 times less).
 ROBOT_MBD = replace(ROBOT, barrier=1.5, enhance=20.0, t_s=1.0, split=1.15, grey_chroma=8.0,
                     rescan=1)
 #: ``default`` for a robot looking at objects on a table (the simulator's world, and

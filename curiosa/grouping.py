@@ -215,6 +215,8 @@ class Group:
     _chroma_sum: np.ndarray | None = field(default=None, repr=False)
     _u_sum: float = 0.0
     _cache: dict = field(default_factory=dict, repr=False)
+    #: the owning grouper's set of changed groups (see FragmentGrouper._summaries)
+    _changed: set | None = field(default=None, repr=False, compare=False)
 
     def __len__(self) -> int:
         return len(self.members)
@@ -228,6 +230,8 @@ class Group:
         self._chroma_sum = c.copy() if self._chroma_sum is None else self._chroma_sum + c
         self._u_sum += d.uniformity
         self._cache.clear()
+        if self._changed is not None:
+            self._changed.add(self.id)
 
     @property
     def area(self) -> float:
@@ -368,6 +372,9 @@ class FragmentGrouper:
         self._by_id: dict[int, Group] = {}
         self._next_id = 0
         self._summary: dict | None = None  # the groups' summaries as arrays (_summaries)
+        self._changed: set[int] = set()  # ids of groups added to since (Group.add says)
+        self._row_of: dict[int, int] = {}  # group id -> its place in groups_
+        self._rows_of_image: dict[str, list[int]] = {}  # image id -> groups holding it
 
     # -- parameters -----------------------------------------------------------------
     def get_params(self) -> dict:
@@ -395,29 +402,35 @@ class FragmentGrouper:
         """Every group's summary as arrays: area (G,), log aspect (G,), chromaticity
         histogram (G, bins * bins) float32 and uniformity (G,).
 
-        Kept between calls, and a group's row recomputed only when its member count
-        changed (groups only grow): restacking thousands of 32 x 32 histograms for every
-        image cost more than comparing them.
+        Kept between calls; only the rows of groups that are new or were added to since
+        (each group tells its grouper, :meth:`Group.add`) are recomputed, so an image
+        costs what changed, not a pass over thousands of groups: restacking their 32 x 32
+        histograms for every image cost more than comparing them. Also keeps which
+        groups hold a fragment of each image.
         """
         gs = self.groups_
         ng, nb = len(gs), self.bins * self.bins
         s = self._summary
         if s is None or s["count"].size < ng:
             cap = max(64, 2 * ng)
-            grown = {"count": np.full(cap, -1, np.int64), "area": np.zeros(cap),
+            grown = {"count": np.zeros(cap, np.int64), "area": np.zeros(cap),
                      "aspect": np.zeros(cap), "chroma": np.zeros((cap, nb), np.float32),
                      "uniformity": np.zeros(cap)}
-            if s is not None:
-                for k, v in s.items():
-                    grown[k][: v.shape[0]] = v
+            grown["rows"] = 0 if s is None else s.pop("rows")  # rows summarised so far
+            for k, v in (s or {}).items():
+                grown[k][: v.shape[0]] = v
             s = self._summary = grown
-        counts = np.fromiter(map(len, gs), np.int64, ng)
-        for j in np.flatnonzero(counts != s["count"][:ng]):
+        stale = set(range(s["rows"], ng)) | {self._row_of[i] for i in self._changed}
+        self._changed.clear()
+        s["rows"] = ng
+        for j in sorted(stale):
             g = gs[j]
+            for m in g.members[s["count"][j]:]:
+                self._rows_of_image.setdefault(m.image_id, []).append(j)
             s["area"][j], s["aspect"][j] = g.area, g.log_aspect
             s["chroma"][j] = g.chroma.reshape(-1)
             s["uniformity"][j] = g.uniformity
-            s["count"][j] = counts[j]
+            s["count"][j] = len(g.members)
         return s["area"][:ng], s["aspect"][:ng], s["chroma"][:ng], s["uniformity"][:ng]
 
     def _check_bins(self, d: Descriptor) -> None:
@@ -528,8 +541,8 @@ class FragmentGrouper:
         self.n_images_ += 1
         dist = self._distances([it[0] for it in items])
         # groups that already hold a fragment of this image are closed to it
-        closed = [j for j, g in enumerate(self.groups_) if image_id in g.image_ids]
-        dist[:, closed] = np.inf
+        self._summaries()
+        dist[:, self._rows_of_image.get(image_id, [])] = np.inf
         assigned: list[int | None] = [None] * len(items)
         while dist.size and np.isfinite(dist).any():
             i, j = np.unravel_index(int(np.argmin(dist)), dist.shape)
@@ -573,7 +586,8 @@ class FragmentGrouper:
             gid = self._next_id
         if gid in self._by_id:
             raise ParameterError(f"group {gid} exists already")
-        g = Group(gid)
+        g = Group(gid, _changed=self._changed)
+        self._row_of[gid] = len(self.groups_)
         self.groups_.append(g)
         self._by_id[gid] = g
         self._next_id = max(self._next_id, gid + 1)
@@ -582,7 +596,9 @@ class FragmentGrouper:
     def restore_member(self, group_id: int, member: Member) -> None:
         """Put a stored member back into group ``group_id`` (created if needed), without
         any classification: used to rebuild a grouper from :mod:`curiosa.memory`."""
-        g = self._by_id.get(group_id) or self._new_group(group_id)
+        g = self._by_id.get(group_id)
+        if g is None:  # (not `or`: a group without members is falsy)
+            g = self._new_group(group_id)
         g.add(member)
 
     def largest(self) -> Group | None:

@@ -292,3 +292,14 @@ def test_the_groupers_distances_are_the_four_measures_of_every_group():
         if k == 20:
             g.restore_member(g.groups_[0].id, Member(_random_descriptor(rng), "restored"))
     assert sum(len(grp) > 1 for grp in g.groups_) >= 5  # fragments did join groups
+
+
+def test_a_group_stays_closed_to_an_image_it_holds_across_calls_and_restores():
+    d = _random_descriptor(np.random.default_rng(9))
+    g = FragmentGrouper(bins=8)
+    a = g.partial_fit([d], "a")[0]
+    assert g.partial_fit([d], "a")[0] != a  # the same image again: a group of its own
+    assert g.partial_fit([d], "b")[0] == a  # another image joins it
+    g.restore_member(a, Member(d, "c"))
+    assert g.partial_fit([d], "c")[0] != a
+    assert g.predict([d]) == [a]  # predicting changes nothing and is not closed
