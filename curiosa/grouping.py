@@ -446,9 +446,9 @@ class FragmentGrouper:
         (with t_area 2 a small share of them)."""
         n, ng = len(descriptors), len(self.groups_)
         dist = np.full((n, ng), np.inf)
+        area, asp, chroma, unif = self._summaries()  # always: partial_fit reads its index
         if ng == 0 or n == 0:
             return dist
-        area, asp, chroma, unif = self._summaries()
         for i, d in enumerate(descriptors):
             self._check_bins(d)
             a_f = max(d.area, 1.0)
@@ -539,9 +539,8 @@ class FragmentGrouper:
             raise ParameterError(f"{len(keys)} keys for {len(items)} fragments")
         image_id = f"#{self.n_images_}" if image_id is None else str(image_id)
         self.n_images_ += 1
-        dist = self._distances([it[0] for it in items])
+        dist = self._distances([it[0] for it in items])  # (summaries brought up to date)
         # groups that already hold a fragment of this image are closed to it
-        self._summaries()
         dist[:, self._rows_of_image.get(image_id, [])] = np.inf
         assigned: list[int | None] = [None] * len(items)
         while dist.size and np.isfinite(dist).any():
@@ -642,16 +641,18 @@ GROUPER_FOR_CONFIG: dict[str, dict[str, float]] = {
 
 
 def grouper_for(config: object = "default", t_chroma: float | None = None,
-                **params) -> FragmentGrouper:
+                t_area: float | None = None, **params) -> FragmentGrouper:
     """The grouper that goes with a perception configuration (its name, as in
     :data:`curiosa.config.CONFIGS`; a :class:`~curiosa.config.PerceptionConfig` or an
     unknown name gets the thesis's thresholds): :class:`FragmentGrouper` with the
-    thresholds of :data:`GROUPER_FOR_CONFIG`, where ``t_chroma`` (unless None) and the
-    other ``params`` take precedence."""
+    thresholds of :data:`GROUPER_FOR_CONFIG`, where ``t_chroma`` and ``t_area`` (unless
+    None, as the command-line options pass them when not given) and the other ``params``
+    take precedence."""
     chosen = dict(GROUPER_FOR_CONFIG.get(config, {})) if isinstance(config, str) else {}
     chosen.update(params)
-    if t_chroma is not None:
-        chosen["t_chroma"] = t_chroma
+    for key, value in (("t_chroma", t_chroma), ("t_area", t_area)):
+        if value is not None:
+            chosen[key] = value
     return FragmentGrouper(**chosen)
 
 

@@ -1190,8 +1190,7 @@ def run_objects_bench(coil, backgrounds, n_objects: int = 20, n_scale: int = 50,
     if config is None:
         config = "tabletop" if world == "sim" else "robot-mbd"
     resolve_config(config)  # an unknown name is refused now, not after the scenes
-    area = {} if t_area is None else {"t_area": t_area}
-    grouping = {k: v for k, v in grouper_for(config, t_chroma, **area).get_params().items()
+    grouping = {k: v for k, v in grouper_for(config, t_chroma, t_area).get_params().items()
                 if k != "keep_pixels"}  # named now, checked
     t_start = time.perf_counter()
     cv2.setRNGSeed(seed)  # RANSAC; FLANN's randomised trees
@@ -1480,11 +1479,11 @@ def _markdown_tail(r: dict, methods, sim: bool) -> list[str]:
     config = pr.get("config", "robot-mbd")
     if config != ("tabletop" if sim else "robot-mbd"):  # the command's default
         extra += f" --config {config}"
-    if pr.get("p", 0.4) not in (0.4, None):  # (None, the learned scale: not a flag)
+    if pr["p"] not in (0.4, None):  # (None, the learned scale: not a flag)
         extra += f" --p {pr['p']:g}"
     chosen = grouper_for(config)  # the thresholds that go with it, unless asked otherwise
     for key, flag in (("t_chroma", "--t-chroma"), ("t_area", "--t-area")):
-        if key in pr.get("grouping", {}) and pr["grouping"][key] != getattr(chosen, key):
+        if pr["grouping"][key] != getattr(chosen, key):
             extra += f" {flag} {pr['grouping'][key]:g}"
     if "cascades" in f:
         extra += " --group-cascades"

@@ -282,7 +282,7 @@ def test_the_bench_rerun_line_names_what_differs_from_the_command_defaults():
 
     def rerun(sim, **protocol):
         r = {"full": {"detectors": {"sift": {"per_object_hits": {}}}}, "frame_budget": {},
-             "protocol": {"seed": 0, "learn_views": [0] * 18, **protocol}}
+             "protocol": {"seed": 0, "learn_views": [0] * 18, "p": 0.4, **protocol}}
         return next(x for x in _markdown_tail(r, ["sift"], sim) if x.startswith("Re-run"))
 
     thesis = {"t_chroma": 0.35, "t_area": 10.0}

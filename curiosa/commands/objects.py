@@ -181,12 +181,11 @@ def learn_objects_command(
         config = "tabletop" if sim is not None else "robot-mbd"
     from ..grouping import grouper_for
 
-    area = {} if t_area is None else {"t_area": t_area}
     asked = t_chroma is not None or t_area is not None
     # first: a foreign or damaged file is refused before any work; an existing memory
     # continues with the thresholds it was made with, unless --t-chroma or --t-area
     # asks otherwise (then they must be its own)
-    mem = Memory(memory, grouper=grouper_for(config, t_chroma, **area) if asked else None,
+    mem = Memory(memory, grouper=grouper_for(config, t_chroma, t_area) if asked else None,
                  new_grouper=grouper_for(config))
     try:
         _learn(mem, memory, images, video, camera, out, min_members, method, p, config,
