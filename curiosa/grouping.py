@@ -398,6 +398,11 @@ class FragmentGrouper:
         """The group with this id (KeyError if none)."""
         return self._by_id[group_id]
 
+    def groups_in_order(self, group_ids: Iterable[int]) -> list[Group]:
+        """The groups with these ids (each once) in the order of ``groups_``."""
+        rows = sorted({self._row_of[int(g)] for g in group_ids})
+        return [self.groups_[r] for r in rows]
+
     def _summaries(self):
         """Every group's summary as arrays: area (G,), log aspect (G,), chromaticity
         histogram (G, bins * bins) float32 and uniformity (G,).

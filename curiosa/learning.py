@@ -26,8 +26,8 @@ long-term memory (:meth:`curiosa.memory.Memory.step`).
 from __future__ import annotations
 
 import time
-from collections import deque
-from collections.abc import Callable, Iterable
+from collections import OrderedDict, deque
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 
 import cv2
@@ -48,7 +48,8 @@ from .memory import Memory
 
 __all__ = ["CascadeDetection", "LOOP_CASCADE_PARAMS", "ObjectLearner", "StepResult",
            "CASCADE_COLOUR_SHARE", "CASCADE_MAX_COLOUR", "CASCADE_STAGES",
-           "CASCADE_SIZE_RANGE", "best_cascade_windows", "cascade_colour_box", "cascade_negatives",
+           "CASCADE_SIZE_RANGE", "RecentFrames", "best_cascade_windows", "cascade_colour_box",
+           "cascade_negatives",
            "cascade_window_sides", "check_cascade_params", "fragment_aspect", "load_cascade",
            "other_object_groups", "raw_cascade_windows"]
 
@@ -90,6 +91,95 @@ CASCADE_OTHER_FRAMES = 60
 
 #: Fragments taken from each other-object group as a cascade's negatives.
 CASCADE_GROUP_FRAGMENTS = 5
+
+#: The most recent source frames of a group (its fragment's box painted black) among its
+#: cascade's negatives.
+CASCADE_OWN_FRAMES = 20
+
+#: Frames the loop holds in RAM for its cascades' negatives (:class:`RecentFrames`): about
+#: 70 MB of 320 x 240 frames, 280 MB of 640 x 480 ones.
+CASCADE_FRAMES = 300
+
+
+class RecentFrames:
+    """The frames a learning loop keeps for its cascades' negatives, each held once.
+
+    A group's own negatives are its latest ``per_group`` source frames with its fragment's
+    box painted black; the other negatives, the latest ``other`` frames with every
+    fragment cut from them painted black (:func:`cascade_negatives`). The frames are
+    painted when asked for, and only the latest ``max_frames`` are held, so the RAM stays
+    bounded however many groups form: a painted copy per fragment, as the loop kept until
+    session 25, took 1.4 MB per 320 x 240 composite frame (6 fragments) and never let go
+    of a frame whose group stayed small. A group's frames older than the latest
+    ``max_frames`` are no longer among its negatives.
+
+    Parameters
+    ----------
+    max_frames : int, default CASCADE_FRAMES
+        Frames held, at least ``other``.
+    per_group : int, default CASCADE_OWN_FRAMES
+    other : int, default CASCADE_OTHER_FRAMES
+    """
+
+    def __init__(self, max_frames: int = CASCADE_FRAMES, per_group: int = CASCADE_OWN_FRAMES,
+                 other: int = CASCADE_OTHER_FRAMES) -> None:
+        self.per_group = check_int(per_group, "per_group", 0)
+        self.other = check_int(other, "other", 0)
+        self.max_frames = check_int(max_frames, "max_frames", max(self.other, 1))
+        # image id -> (frame, the boxes cut from it), oldest first
+        self._frames: OrderedDict[str, tuple[np.ndarray, list[tuple[int, int, int, int]]]] = (
+            OrderedDict())
+        self._of_group: dict[int, deque] = {}  # group id -> (image id, box), oldest first
+        self._latest: deque = deque(maxlen=self.other)  # image ids
+
+    def __len__(self) -> int:
+        return len(self._frames)
+
+    def add(self, image_id: str, image: np.ndarray, boxes: Sequence[tuple[int, int, int, int]],
+            group_ids: Sequence[int]) -> None:
+        """Keep a copy of ``image`` whose fragments (``boxes``) joined ``group_ids``."""
+        image_id = str(image_id)
+        boxes = [tuple(int(v) for v in b) for b in boxes]
+        self._frames[image_id] = (image.copy(), boxes)
+        self._frames.move_to_end(image_id)
+        while len(self._frames) > self.max_frames:
+            self._frames.popitem(last=False)
+        for box, gid in zip(boxes, group_ids, strict=True):
+            self._of_group.setdefault(int(gid), deque(maxlen=self.per_group)).append(
+                (image_id, box))
+        self._latest.append(image_id)
+
+    def forget(self, image_id: str) -> None:
+        """Drop a frame and every group's entry for it (a learning step rolled back)."""
+        image_id = str(image_id)
+        if self._frames.pop(image_id, None) is None:
+            return
+        for gid, entries in list(self._of_group.items()):
+            kept = [e for e in entries if e[0] != image_id]
+            if len(kept) != len(entries):
+                if kept:
+                    self._of_group[gid] = deque(kept, maxlen=self.per_group)
+                else:
+                    del self._of_group[gid]
+        self._latest = deque((i for i in self._latest if i != image_id), maxlen=self.other)
+
+    @staticmethod
+    def _painted(frame: np.ndarray, boxes) -> np.ndarray:
+        out = frame.copy()
+        for x, y, w, h in boxes:
+            out[y : y + h, x : x + w] = 0
+        return out
+
+    def own(self, group_ids: Iterable[int]) -> list[np.ndarray]:
+        """The groups' held source frames, each with its fragment's box painted black
+        (group by group in the order given, oldest frame first)."""
+        return [self._painted(self._frames[i][0], [box])
+                for gid in group_ids for i, box in self._of_group.get(int(gid), ())
+                if i in self._frames]
+
+    def latest(self) -> list[np.ndarray]:
+        """The latest ``other`` frames with every fragment painted black, oldest first."""
+        return [self._painted(*self._frames[i]) for i in self._latest if i in self._frames]
 
 
 def other_object_groups(group, groups, min_members: int = 2, max_distance: float = 0.35):
@@ -618,6 +708,11 @@ class ObjectLearner:
     keypoints_first : bool, default True
         Drop a cascade's window centred inside the outline of another group's keypoint
         detection in the same frame (:func:`keypoints_hold_places`).
+    cascade_frames : int, default 300
+        Frames held in RAM for the cascades' negatives (:class:`RecentFrames`,
+        :data:`CASCADE_FRAMES`; at least :data:`CASCADE_OTHER_FRAMES`): a group's own
+        frames older than these are no longer among them. They are not stored in the
+        memory, so a reopened memory's cascades start without them.
     threads : int, default 2
         Threads of the keypoint matching.
     perception_side : int or None, default 320
@@ -643,6 +738,8 @@ class ObjectLearner:
     cascade_aspects_ : dict of int to float
         The median width over height of the fragments each cascade learned from
         (``cascade_object_box``), by group id.
+    frames_ : RecentFrames
+        The recent frames the cascades' negatives are painted from (with ``cascade``).
     links_ : dict of int to set of int
         The groups linked to each group, both ways (found with ``cascade=True`` and
         ``cascade_link=True``, read back from the memory either way).
@@ -659,7 +756,7 @@ class ObjectLearner:
                  cascade_link: bool = True,
                  cascade_size_range: tuple[float, float] | None = CASCADE_SIZE_RANGE,
                  cascade_object_box: bool = True,
-                 keypoints_first: bool = True,
+                 keypoints_first: bool = True, cascade_frames: int = CASCADE_FRAMES,
                  threads: int = 2, perception_side: int | None = PERCEPTION_SIDE) -> None:
         if min_members < 1:
             raise ParameterError(f"min_members must be >= 1, got {min_members!r}")
@@ -688,17 +785,19 @@ class ObjectLearner:
         self.cascade_params = (check_cascade_params(cascade_params) if self.cascade
                                else {**LOOP_CASCADE_PARAMS, **(cascade_params or {})})
         self.detector = KeypointDetector(method, budget_ms=budget_ms, threads=threads)
-        self._negatives: dict[int, deque] = {}  # cascade only: recent blacked-out frames
-        # cascade only: recent frames with every fragment painted black (unlabelled frames
-        # may show any object; only what was cut out can be removed)
-        self._background: deque = deque(maxlen=CASCADE_OTHER_FRAMES)
+        # cascade only: the recent frames its negatives are painted from
+        self.frames_ = RecentFrames(
+            check_int(cascade_frames, "cascade_frames", CASCADE_OTHER_FRAMES))
         # trained in this step (XML, the groups it learned from), loaded after it
         self._new_cascades: dict[int, tuple[str, set[int]]] = {}
         self._dropped_cascades: set[int] = set()  # in this step: joined another's set
         self.trained_at: dict[int, int] = {}
+        self._look_at_all = True  # at the next step, every group may be due (see _due)
         self.links_: dict[int, set[int]] = {}
         for row in memory.detectors(self.kind):
-            self.detector.add(ObjectModel.from_bytes(row["data"]))
+            model = ObjectModel.from_bytes(row["data"])
+            if model.templates:  # as step() adds them (a group may give no keypoints)
+                self.detector.add(model)
             self.trained_at[row["group_id"]] = row["n_members"]
             self._add_links(row["group_id"], (row["meta"] or {}).get("links", ()))
         self.cascades: dict[int, cv2.CascadeClassifier] = {}
@@ -741,9 +840,18 @@ class ObjectLearner:
         if self.cascade_object_box:
             self.cascade_aspects_[group_id] = fragment_aspect(boxes)
 
-    def _due(self) -> list[int]:
+    def _due(self, candidates: Iterable[int]) -> list[int]:
+        """The groups due for (re)training, in the grouper's order. Only a group that
+        grew can become due, so after a first look at every group (a new learner, or a
+        step rolled back) only ``candidates``, the groups of this frame, are looked at:
+        each look costs as many groups as the memory has."""
+        grouper = self.memory.grouper
+        if self._look_at_all:
+            groups = grouper.groups_
+        else:
+            groups = grouper.groups_in_order(candidates)
         out = []
-        for g in self.memory.grouper.groups_:
+        for g in groups:
             n = len(g)
             if n < self.min_members:
                 continue
@@ -821,9 +929,8 @@ class ObjectLearner:
         # same object: their frames (object painted black) are negatives, their
         # fragments are not.
         grouper = self.memory.grouper
-        own = [f for h in sorted(linked) for f in self._negatives.get(h, ())]
         return cascade_negatives(
-            own, self._background, grouper.group(group_id),
+            self.frames_.own(sorted(linked)), self.frames_.latest(), grouper.group(group_id),
             [h for h in grouper.groups_ if h.id == group_id or h.id not in linked],
             lambda h: [c for c, _ in self.memory.fragment_images(
                 h.id, limit=CASCADE_GROUP_FRAGMENTS)],
@@ -887,38 +994,41 @@ class ObjectLearner:
         frags = extract_objects_scaled(image, self.p, config=self.config,
                                        max_side=self.perception_side)
         t2 = time.perf_counter()
-        with self.memory.step(info={"image_id": image_id}):
-            gids = self.memory.add_fragments(frags, image_id, source, shape=image.shape[:2])
-            if self.cascade:
-                bg = image.copy()
-                for f, gid in zip(frags, gids, strict=True):
-                    x, y, w, h = f.bbox
-                    neg = image.copy()
-                    neg[y : y + h, x : x + w] = 0
-                    bg[y : y + h, x : x + w] = 0
-                    self._negatives.setdefault(gid, deque(maxlen=20)).append(neg)
-                self._background.append(bg)
-            for d in dets:
-                self.memory.add_observation(
-                    "detection",
-                    {"group_id": d.label, "bbox": list(d.bbox), "inliers": d.inliers,
-                     "detector": "keypoints"},
-                    image_id,
-                )
-            for c in cdets:
-                self.memory.add_observation(
-                    "detection",
-                    {"group_id": c.label, "bbox": list(c.bbox), "neighbours": c.neighbours,
-                     "detector": "cascade"},
-                    image_id,
-                )
-            self._new_cascades, self._dropped_cascades = {}, set()
-            due = self._due()
-            new_models = [self._train_keypoints(gid) for gid in due]
-            if self.cascade:  # after every link of this step is known: one per set
-                sets = {frozenset(self.cascade_set(gid)) for gid in due}
-                for linked in sorted(sets, key=min):
-                    self._train_cascade(set(linked))
+        held = False  # this frame is among the cascades' frames
+        try:
+            with self.memory.step(info={"image_id": image_id}):
+                gids = self.memory.add_fragments(frags, image_id, source,
+                                                 shape=image.shape[:2])
+                if self.cascade:
+                    self.frames_.add(image_id, image, [f.bbox for f in frags], gids)
+                    held = True
+                for d in dets:
+                    self.memory.add_observation(
+                        "detection",
+                        {"group_id": d.label, "bbox": list(d.bbox), "inliers": d.inliers,
+                         "detector": "keypoints"},
+                        image_id,
+                    )
+                for c in cdets:
+                    self.memory.add_observation(
+                        "detection",
+                        {"group_id": c.label, "bbox": list(c.bbox), "neighbours": c.neighbours,
+                         "detector": "cascade"},
+                        image_id,
+                    )
+                self._new_cascades, self._dropped_cascades = {}, set()
+                due = self._due(gids)
+                self._look_at_all = False
+                new_models = [self._train_keypoints(gid) for gid in due]
+                if self.cascade:  # after every link of this step is known: one per set
+                    sets = {frozenset(self.cascade_set(gid)) for gid in due}
+                    for linked in sorted(sets, key=min):
+                        self._train_cascade(set(linked))
+        except BaseException:
+            self._look_at_all = True  # the grouper was reloaded from the file
+            if held:  # its groups were rolled back with the step
+                self.frames_.forget(image_id)
+            raise
         # the step is committed: now the in-RAM detector may change
         for m in new_models:
             self.trained_at[m.label] = len(self.memory.grouper.group(m.label))

@@ -34,7 +34,9 @@ import io
 import json
 import os
 import sqlite3
+import struct
 import time
+import zlib
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 
@@ -106,9 +108,27 @@ def _migrate_0_to_1(con: sqlite3.Connection) -> None:
     con.execute("INSERT INTO meta VALUES ('created', ?)", (str(time.time()),))
 
 
+def _unpack_npz_descriptor(b: bytes) -> Descriptor:
+    """A descriptor as schema version 1 stored it (``numpy.savez_compressed``)."""
+    z = np.load(io.BytesIO(b), allow_pickle=False)
+    return Descriptor.from_arrays({k: z[k] for k in z.files})
+
+
+def _migrate_1_to_2(con: sqlite3.Connection) -> None:
+    # descriptors: from .npz archives to the packed form of _pack_descriptor (session 25:
+    # the archives took 0.5 ms to write and 0.4 ms to read per fragment)
+    packed = []
+    for fid, b in con.execute("SELECT id, descriptor FROM fragments"):
+        try:
+            packed.append((_pack_descriptor(_unpack_npz_descriptor(b)), fid))
+        except Exception as exc:  # whatever numpy's reader raises on damaged bytes
+            raise ValueError(f"the descriptor of fragment {fid} is damaged ({exc})") from None
+    con.executemany("UPDATE fragments SET descriptor=? WHERE id=?", packed)
+
+
 #: ``MIGRATIONS[k]`` takes a memory from schema version ``k`` to ``k + 1`` (run inside one
 #: transaction each). Append to this list to change the schema; never edit an entry.
-MIGRATIONS = [_migrate_0_to_1]
+MIGRATIONS = [_migrate_0_to_1, _migrate_1_to_2]
 SCHEMA_VERSION = len(MIGRATIONS)
 
 
@@ -126,15 +146,33 @@ def _unpng(data: bytes, color: bool = True) -> np.ndarray:
     return cv2.cvtColor(a, cv2.COLOR_BGR2RGB) if color else a
 
 
+#: A stored descriptor (schema version 2): this header (a tag; area, width and height;
+#: the chromaticity histogram's bins per side and the luminance histogram's bins), then
+#: both histograms as little-endian float32, zlib-compressed.
+_DESCRIPTOR_HEAD = struct.Struct("<4s3d2H")
+_DESCRIPTOR_TAG = b"DSC2"
+
+
 def _pack_descriptor(d: Descriptor) -> bytes:
-    buf = io.BytesIO()
-    np.savez_compressed(buf, **d.to_arrays())
-    return buf.getvalue()
+    chroma = np.ascontiguousarray(d.chroma, "<f4")
+    lhist = np.ascontiguousarray(d.lhist, "<f4")
+    head = _DESCRIPTOR_HEAD.pack(_DESCRIPTOR_TAG, float(d.area), float(d.width),
+                                 float(d.height), chroma.shape[0], lhist.shape[0])
+    return head + zlib.compress(chroma.tobytes() + lhist.tobytes(), 1)
 
 
 def _unpack_descriptor(b: bytes) -> Descriptor:
-    z = np.load(io.BytesIO(b), allow_pickle=False)
-    return Descriptor.from_arrays({k: z[k] for k in z.files})
+    """Inverse of :func:`_pack_descriptor`; ValueError on damaged bytes."""
+    try:
+        tag, area, width, height, bins, lbins = _DESCRIPTOR_HEAD.unpack_from(b)
+        v = np.frombuffer(zlib.decompress(b[_DESCRIPTOR_HEAD.size :]), "<f4")
+    except (struct.error, zlib.error, TypeError) as exc:
+        raise ValueError(f"damaged ({exc})") from None
+    if tag != _DESCRIPTOR_TAG or len(v) != bins * bins + lbins:
+        raise ValueError("damaged (not a descriptor of this schema)")
+    return Descriptor(area, int(width), int(height),
+                      v[: bins * bins].reshape(bins, bins).astype(np.float32),
+                      v[bins * bins :].astype(np.float32))
 
 
 def _read_marker(path: Path, immutable: bool) -> tuple[str | None, int]:
@@ -285,9 +323,14 @@ class Memory:
     def _migrate(self) -> None:
         version = self._con.execute("PRAGMA user_version").fetchone()[0]
         while version < SCHEMA_VERSION:
-            with self._tx() as con:
-                MIGRATIONS[version](con)
-                con.execute(f"PRAGMA user_version={version + 1}")
+            try:
+                with self._tx() as con:
+                    MIGRATIONS[version](con)
+                    con.execute(f"PRAGMA user_version={version + 1}")
+            except ValueError as exc:  # rolled back: the file stays as it was
+                raise MemoryFileError(
+                    f"{self.path}: cannot bring schema version {version} to {version + 1}: "
+                    f"{exc}") from None
             version += 1
 
     @property
@@ -393,13 +436,13 @@ class Memory:
                 (image_id, source, self._step, None if shape is None else int(shape[1]),
                  None if shape is None else int(shape[0]), len(fragments)),
             )
-            before = {g.id for g in self.grouper.groups_}
+            n_before = len(self.grouper.groups_)
             try:
                 gids = self.grouper.partial_fit(fragments, image_id)
             except BaseException:
                 self.grouper = self._load_grouper()
                 raise
-            for gid in set(gids) - before:
+            for gid in (g.id for g in self.grouper.groups_[n_before:]):  # new groups come last
                 con.execute("INSERT INTO groups (id, created_step) VALUES (?, ?)",
                             (gid, self._step))
             for f, gid in zip(fragments, gids, strict=True):
@@ -427,8 +470,12 @@ class Memory:
             "FROM fragments f ORDER BY f.id"
         )
         for fid, gid, image_id, x, y, w, h, desc in rows:
-            g.restore_member(int(gid), Member(_unpack_descriptor(desc), image_id,
-                                              bbox=(x, y, w, h), key=int(fid)))
+            try:
+                d = _unpack_descriptor(desc)
+            except ValueError as exc:
+                raise MemoryFileError(
+                    f"{self.path}: the descriptor of fragment {fid} is {exc}") from None
+            g.restore_member(int(gid), Member(d, image_id, bbox=(x, y, w, h), key=int(fid)))
         g.n_images_ = int(self._con.execute("SELECT COUNT(*) FROM images").fetchone()[0])
         # keep group numbering going even past groups whose members were all deleted
         top = self._con.execute("SELECT MAX(id) FROM groups").fetchone()[0]

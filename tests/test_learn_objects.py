@@ -14,6 +14,7 @@ from objects_support import STREAM, scene, view
 from curiosa.errors import ParameterError
 from curiosa.learning import (
     ObjectLearner,
+    RecentFrames,
     best_cascade_windows,
     cascade_colour_box,
     cascade_window_sides,
@@ -112,7 +113,7 @@ def test_cli_images_then_continue(tmp_path, frames):
     # the cascade options reach the learner (nothing new to learn from here)
     p = run("learn-objects", "--images", str(folder), "--memory", str(mem), "--out",
             str(gallery), "--min-members", "3", "-q", "--cascade", "--cascade-size-range",
-            "0", "--no-cascade-object-box")
+            "0", "--no-cascade-object-box", "--cascade-frames", "80")
     assert p.returncode == 0, p.stderr
     assert "(10 already in memory)" in p.stdout
     with Memory(mem) as m:
@@ -180,6 +181,9 @@ def test_cli_errors(tmp_path):
         p = run("learn-objects", "--images", str(tmp_path), "--memory",
                 str(tmp_path / "c.mem"), "--cascade", "--cascade-size-range", bad)
         assert p.returncode == 2 and "--cascade-size-range must be LOW,HIGH" in p.stderr
+    p = run("learn-objects", "--images", str(tmp_path), "--memory", str(tmp_path / "c.mem"),
+            "--cascade", "--cascade-frames", "59")
+    assert p.returncode == 2 and "--cascade-frames must be >= 60" in p.stderr
     p = run("learn-objects", "--images", str(tmp_path), "--memory", str(tmp_path / "c.mem"),
             "--t-chroma", "1.5")
     assert p.returncode == 2 and "t_chroma must be in (0, 1]" in p.stderr
@@ -494,3 +498,138 @@ def test_linked_cascades_learn_from_every_group_of_their_object(tmp_path):
         assert mem.drop_detector(owner, "cascade-opencv-xml")
         assert not mem.drop_detector(owner, "cascade-opencv-xml")
         assert mem.detectors("cascade-opencv-xml") == []
+
+
+def _painted_copies_reference(stream, per_group: int, other: int):
+    """The loop's negatives as it kept them until session 25: a painted copy of the frame
+    per fragment (its own box black) in its group's list of the latest ``per_group``,
+    and the latest ``other`` frames with every box black."""
+    from collections import deque
+
+    own, latest = {}, deque(maxlen=other)
+    for _, image, boxes, gids in stream:
+        bg = image.copy()
+        for (x, y, w, h), gid in zip(boxes, gids, strict=True):
+            neg = image.copy()
+            neg[y : y + h, x : x + w] = 0
+            bg[y : y + h, x : x + w] = 0
+            own.setdefault(gid, deque(maxlen=per_group)).append(neg)
+        latest.append(bg)
+    return own, list(latest)
+
+
+def _frame_stream(n: int, seed: int):
+    rng = np.random.default_rng(seed)
+    out = []
+    for k in range(n):
+        image = rng.integers(1, 256, (24, 32, 3), dtype=np.uint8)
+        m = int(rng.integers(0, 4))
+        boxes = [(int(rng.integers(0, 20)), int(rng.integers(0, 14)), int(rng.integers(1, 12)),
+                  int(rng.integers(1, 10))) for _ in range(m)]
+        gids = [int(v) for v in rng.choice(6, size=m, replace=False)]
+        out.append((f"f{k}", image, boxes, gids))
+    return out
+
+
+def test_recent_frames_paint_the_negatives_the_per_fragment_copies_did():
+    stream = _frame_stream(40, seed=1)
+    frames = RecentFrames(max_frames=40, per_group=4, other=7)
+    for image_id, image, boxes, gids in stream:
+        frames.add(image_id, image, boxes, gids)
+        image[:] = 7  # the caller's buffer may be reused: the frames keep their own copy
+    own, latest = _painted_copies_reference(_frame_stream(40, seed=1), 4, 7)
+    assert len(frames) == 40
+    for gids in ([0], [3, 1], [0, 1, 2, 3, 4, 5]):
+        got = frames.own(gids)
+        want = [f for g in gids for f in own.get(g, ())]
+        assert len(got) == len(want) > 0
+        assert all(np.array_equal(a, b) for a, b in zip(got, want, strict=True))
+    got = frames.latest()
+    assert len(got) == 7 and all(np.array_equal(a, b) for a, b in zip(got, latest, strict=True))
+
+
+def test_recent_frames_hold_only_the_latest_frames():
+    stream = _frame_stream(50, seed=2)
+    frames = RecentFrames(max_frames=10, per_group=20, other=5)
+    for image_id, image, boxes, gids in stream:
+        frames.add(image_id, image, boxes, gids)
+        assert len(frames) <= 10
+    kept = {i for i, *_ in stream[-10:]}
+    # a group's own negatives are those of its frames among the latest ten, in order
+    for gid in range(6):
+        want = [(i, b) for i, _, boxes, gids in stream for b, g in zip(boxes, gids, strict=True)
+                if g == gid and i in kept][-20:]
+        got = frames.own([gid])
+        assert len(got) == len(want)
+        for arr, (i, (x, y, w, h)) in zip(got, want, strict=True):
+            image = next(im for j, im, *_ in stream if j == i)
+            assert not arr[y : y + h, x : x + w].any()
+            outside = np.ones(image.shape[:2], bool)
+            outside[y : y + h, x : x + w] = False
+            assert np.array_equal(arr[outside], image[outside])
+    assert len(frames.latest()) == 5
+    # forgetting a frame takes it from every group and from the latest
+    last_id, _, boxes, gids = stream[-1]
+    frames.forget(last_id)
+    assert len(frames) == 9 and len(frames.latest()) == 4
+    for gid in gids:
+        assert len(frames.own([gid])) == sum(
+            1 for i, _, _, gs in stream[-10:-1] if gid in gs)
+    frames.forget("never seen")  # nothing to drop
+    assert len(frames) == 9
+    with pytest.raises(ParameterError, match="max_frames"):
+        RecentFrames(max_frames=4, other=5)
+
+
+def test_a_refused_or_failed_step_keeps_the_frames_learned_before(tmp_path, frames):
+    with Memory(tmp_path / "f.mem") as mem:
+        learner = ObjectLearner(mem, min_members=100, cascade=True)
+        fid, img, _ = frames[0]
+        learner.step(img, fid)
+        assert len(learner.frames_) == 1
+        held = learner.frames_.latest()
+        with pytest.raises(ValueError, match="already in the memory"):
+            learner.step(frames[1][1], fid)  # the same id again: refused
+        assert len(learner.frames_) == 1
+        assert np.array_equal(learner.frames_.latest()[0], held[0])
+        # a step that fails after the grouping is rolled back, and so is its frame
+        learner.min_members = 1
+        learner._train_keypoints = lambda gid: (_ for _ in ()).throw(RuntimeError("disk"))
+        with pytest.raises(RuntimeError, match="disk"):
+            learner.step(frames[1][1], frames[1][0])
+        assert len(learner.frames_) == 1 and not mem.has_image(frames[1][0])
+        with pytest.raises(ParameterError, match="cascade_frames"):
+            ObjectLearner(mem, cascade=True, cascade_frames=10)
+
+
+def test_a_reopened_memory_trains_its_groups_already_due(tmp_path, frames):
+    path = tmp_path / "d.mem"
+    ones = [f for f in frames if f[2] == 1]
+    with Memory(path) as mem:
+        learner = ObjectLearner(mem, min_members=100)
+        for fid, img, _ in ones:
+            assert learner.step(img, fid).trained == []
+        g1 = _group_of(mem, ones[0][0])
+        assert len(mem.grouper.group(g1)) == len(ones)
+    with Memory(path) as mem:
+        # the first frame shows the other object only: object 1's group is due all the same
+        fid, img, _ = next(f for f in frames if f[2] == 19)
+        res = ObjectLearner(mem, min_members=3).step(img, fid)
+        assert g1 not in res.group_ids and g1 in res.trained
+
+
+def test_a_group_without_keypoints_has_no_detector_now_or_reopened(tmp_path):
+    path = tmp_path / "k.mem"
+    with Memory(path) as mem:
+        learner = ObjectLearner(mem, min_members=3)
+        for k in range(3):  # a soft red disc: salient, but nothing for SIFT to hold on to
+            img = np.full((240, 320, 3), 140, np.uint8)
+            cv2.circle(img, (150 + 3 * k, 120), 16, (200, 40, 40), -1)
+            res = learner.step(cv2.GaussianBlur(img, (0, 0), 2), f"disc{k}")
+        (gid,) = res.trained
+        (row,) = mem.detectors("keypoints-sift")
+        assert row["group_id"] == gid and row["meta"]["templates"] == 0
+        assert len(learner.detector) == 0
+    with Memory(path) as mem:
+        reopened = ObjectLearner(mem, min_members=3)
+        assert len(reopened.detector) == 0 and reopened.trained_at == {gid: 3}

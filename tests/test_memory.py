@@ -210,3 +210,81 @@ def test_new_memory_in_a_new_folder(tmp_path):
     blocker.write_text("x")
     with pytest.raises(MemoryFileError, match="cannot create its folder"):
         Memory(blocker / "robot.mem")
+
+
+SCHEMA_1 = TESTS / "fixtures" / "memory" / "schema1.mem"
+
+
+def _npz_descriptors(path: Path) -> dict:
+    import io
+
+    import numpy as np
+
+    con = sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro", uri=True)
+    try:
+        rows = con.execute("SELECT id, descriptor FROM fragments ORDER BY id").fetchall()
+    finally:
+        con.close()
+    return {fid: dict(np.load(io.BytesIO(b))) for fid, b in rows}
+
+
+def test_a_schema_1_memory_is_migrated_and_continues(tmp_path):
+    import shutil
+
+    import numpy as np
+
+    from curiosa.learning import ObjectLearner
+
+    path = tmp_path / "old.mem"
+    shutil.copy(SCHEMA_1, path)
+    stored = _npz_descriptors(path)  # as curiosa of session 24 wrote them
+    assert len(stored) == 6
+    with Memory(path) as mem:
+        assert mem.schema_version == SCHEMA_VERSION == 2
+        members = {m.key: m.descriptor for g in mem.grouper.groups_ for m in g.members}
+        assert set(members) == set(stored)
+        for fid, d in members.items():
+            a = d.to_arrays()
+            for k in ("shape", "chroma", "lhist"):
+                assert np.array_equal(a[k], stored[fid][k])
+        # what it learned is there: a detector, and the learning goes on from it
+        learner = ObjectLearner(mem, min_members=3)
+        assert len(learner.detector) == 1
+        n = len(mem.grouper)
+        frame = np.full((240, 320, 3), 140, np.uint8)
+        frame[100:140, 100:150] = (200, 30, 30)
+        res = learner.step(frame, "new frame")
+        assert res.n_fragments >= 1 and len(mem.grouper) > n
+    with Memory(path) as mem:  # reopened at version 2, nothing to migrate
+        assert mem.schema_version == 2 and mem.has_image("new frame")
+        assert {m.key for g in mem.grouper.groups_ for m in g.members} >= set(stored)
+
+
+def test_damaged_descriptors_are_named_and_the_file_is_left_alone(tmp_path):
+    import shutil
+
+    path = tmp_path / "old.mem"
+    shutil.copy(SCHEMA_1, path)
+    con = sqlite3.connect(path)
+    (fid,) = con.execute("SELECT MIN(id) FROM fragments").fetchone()
+    con.execute("UPDATE fragments SET descriptor=? WHERE id=?", (b"PK\x03\x04 garbage", fid))
+    con.commit()
+    con.close()
+    before = _digest(path)
+    with pytest.raises(MemoryFileError, match=f"schema version 1 to 2.*fragment {fid}"):
+        Memory(path)
+    assert _digest(path) == before  # the migration was rolled back
+    # a version-2 file with a damaged descriptor
+    new = tmp_path / "new.mem"
+    with Memory(new) as mem:
+        _fill(mem, STREAM[:2])
+    con = sqlite3.connect(new)
+    (fid,) = con.execute("SELECT MAX(id) FROM fragments").fetchone()
+    con.execute("UPDATE fragments SET descriptor=substr(descriptor, 1, 30) WHERE id=?",
+                (fid,))
+    con.commit()
+    con.close()
+    before = _digest(new)
+    with pytest.raises(MemoryFileError, match=f"descriptor of fragment {fid} is damaged"):
+        Memory(new)
+    assert _digest(new) == before

@@ -132,6 +132,9 @@ def learn_objects_command(
         help="--cascade: compare a window's colours over the box its object fills there "
         "(the shape of the fragments its cascade learned from), not the whole "
         "window.")] = True,
+    cascade_frames: Annotated[int, typer.Option(
+        help="--cascade: the recent frames held in RAM for the cascades' negatives (at "
+        "least 60; 300 hold 70 MB of 320x240 frames, 280 MB of 640x480 ones).")] = 300,
     perception_side: Annotated[int, typer.Option(
         help="Extract and group on the frame shrunk to this long side (the thesis's "
         "320x240); the detectors learn from and search the full frame. 0: everything at "
@@ -177,6 +180,11 @@ def learn_objects_command(
         raise ParameterError(
             f"--cascade-colour-share must be in [0, 1], got {cascade_colour_share}")
     size_range = _size_range(cascade_size_range)
+    from ..learning import CASCADE_OTHER_FRAMES
+
+    if cascade_frames < CASCADE_OTHER_FRAMES:
+        raise ParameterError(
+            f"--cascade-frames must be >= {CASCADE_OTHER_FRAMES}, got {cascade_frames}")
     if config is None:
         config = "tabletop" if sim is not None else "robot-mbd"
     from ..grouping import grouper_for
@@ -193,7 +201,8 @@ def learn_objects_command(
                cascade_neighbours=cascade_neighbours, cascade_max_colour=cascade_max_colour,
                cascade_stages=cascade_stages or None, perception_side=perception_side or None,
                cascade_link=cascade_link, cascade_colour_share=cascade_colour_share or None,
-               cascade_size_range=size_range, cascade_object_box=cascade_object_box)
+               cascade_size_range=size_range, cascade_object_box=cascade_object_box,
+               cascade_frames=cascade_frames)
     finally:
         mem.close()
 
@@ -241,7 +250,7 @@ def _learn(mem, memory, images, video, camera, out, min_members, method, p, conf
            perception_side: int | None, cascade_link: bool,
            cascade_colour_share: float | None,
            cascade_size_range: tuple[float, float] | None,
-           cascade_object_box: bool) -> None:
+           cascade_object_box: bool, cascade_frames: int) -> None:
     # no defaults here: the command's options are the one place that sets them
     import cv2
     from tqdm import tqdm
@@ -283,7 +292,7 @@ def _learn(mem, memory, images, video, camera, out, min_members, method, p, conf
                             cascade_colour_share=cascade_colour_share,
                             cascade_size_range=cascade_size_range,
                             cascade_object_box=cascade_object_box,
-                            perception_side=perception_side)
+                            cascade_frames=cascade_frames, perception_side=perception_side)
     done = skipped = n_det = 0
     bar = tqdm(total=total, desc="learning", unit="frame", disable=quiet)
     try:

@@ -1,0 +1,44 @@
+"""``curiosa bench loop``: what the learning loop costs per frame and in RAM."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+
+def bench_loop_command(
+    coil: Annotated[Path, typer.Option(help="COIL-100 folder.")] = Path(
+        "../shared/data/coil100"),
+    backgrounds: Annotated[list[Path], typer.Option(
+        "--backgrounds", help="Saliency dataset folders (images/ + masks/) for backgrounds.")
+    ] = [Path("../shared/data/saliency/SOD"), Path("../shared/data/saliency/ECSSD")],  # noqa: B006
+    seed: Annotated[int, typer.Option(help="The scenes' seed (as bench objects).")] = 0,
+    frames: Annotated[int | None, typer.Option(
+        help="Learning frames taken, in order (default: all 2,160).")] = None,
+    method: Annotated[list[str] | None, typer.Option(
+        help="Keypoint method of a run (repeatable; default: sift and lite).")] = None,
+    cascade: Annotated[bool, typer.Option(
+        help="Also train the loop's cascades, each cut at --cascade-seconds.")] = False,
+    cascade_seconds: Annotated[float, typer.Option(
+        help="--cascade: the longest a cascade's training may take (the loop's default "
+        "is 90 s; a run with it takes hours).")] = 5.0,
+    out: Annotated[Path, typer.Option("--out", "-o", help="Folder for loop.md, loop.json, "
+                                      "loop.png.")] = Path("bench/results"),
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
+) -> None:
+    """Run the learning loop (learn-objects's defaults) over bench objects' learning
+    frames and report ms per frame by stage, CPU, RAM, the memory file's size and the
+    time to reopen it. Detection quality is bench objects' part."""
+    from ..bench.loop import METHODS, run_loop_bench
+
+    res = run_loop_bench(coil, backgrounds, seed=seed, frames=frames,
+                         methods=tuple(method) if method else METHODS, cascade=cascade,
+                         cascade_seconds=cascade_seconds, out=out, progress=not quiet)
+    typer.echo(res["summary"])
+    typer.echo(f"wrote {out / 'loop.md'}, {out / 'loop.json'}, {out / 'loop.png'}")
+
+
+def register(app: typer.Typer, bench_app: typer.Typer) -> None:
+    bench_app.command("loop")(bench_loop_command)
