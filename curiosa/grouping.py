@@ -215,7 +215,7 @@ class Group:
     _chroma_sum: np.ndarray | None = field(default=None, repr=False)
     _u_sum: float = 0.0
     _cache: dict = field(default_factory=dict, repr=False)
-    #: the owning grouper's set of changed groups (see FragmentGrouper._summaries)
+    #: the owning grouper's set of changed groups (see FragmentGrouper._refresh_summaries)
     _changed: set | None = field(default=None, repr=False, compare=False)
 
     def __len__(self) -> int:
@@ -371,7 +371,7 @@ class FragmentGrouper:
         self.n_images_ = 0
         self._by_id: dict[int, Group] = {}
         self._next_id = 0
-        self._summary: dict | None = None  # the groups' summaries as arrays (_summaries)
+        self._summary: dict | None = None  # the groups' summaries as arrays (_refresh_summaries)
         self._changed: set[int] = set()  # ids of groups added to since (Group.add says)
         self._row_of: dict[int, int] = {}  # group id -> its place in groups_
         self._rows_of_image: dict[str, list[int]] = {}  # image id -> groups holding it
@@ -403,15 +403,15 @@ class FragmentGrouper:
         rows = sorted({self._row_of[int(g)] for g in group_ids})
         return [self.groups_[r] for r in rows]
 
-    def _summaries(self):
-        """Every group's summary as arrays: area (G,), log aspect (G,), chromaticity
-        histogram (G, bins * bins) float32 and uniformity (G,).
+    def _refresh_summaries(self):
+        """Bring the groups' summary arrays and the image index (which groups hold a
+        fragment of each image) up to date, and return the summaries: area (G,), log
+        aspect (G,), chromaticity histogram (G, bins * bins) float32 and uniformity (G,).
 
         Kept between calls; only the rows of groups that are new or were added to since
         (each group tells its grouper, :meth:`Group.add`) are recomputed, so an image
         costs what changed, not a pass over thousands of groups: restacking their 32 x 32
-        histograms for every image cost more than comparing them. Also keeps which
-        groups hold a fragment of each image.
+        histograms for every image cost more than comparing them.
         """
         gs = self.groups_
         ng, nb = len(gs), self.bins * self.bins
@@ -451,7 +451,7 @@ class FragmentGrouper:
         (with t_area 2 a small share of them)."""
         n, ng = len(descriptors), len(self.groups_)
         dist = np.full((n, ng), np.inf)
-        area, asp, chroma, unif = self._summaries()  # always: partial_fit reads its index
+        area, asp, chroma, unif = self._refresh_summaries()  # always: partial_fit reads its index
         if ng == 0 or n == 0:
             return dist
         for i, d in enumerate(descriptors):
@@ -489,7 +489,7 @@ class FragmentGrouper:
         dist = np.full((n, ng), np.inf)
         if ng == 0 or n == 0:
             return dist, meas
-        area, asp, chroma, unif = self._summaries()
+        area, asp, chroma, unif = self._refresh_summaries()
         t = self.thresholds
         for i, d in enumerate(descriptors):
             self._check_bins(d)

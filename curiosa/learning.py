@@ -101,6 +101,27 @@ CASCADE_OWN_FRAMES = 20
 CASCADE_FRAMES = 300
 
 
+_BLAS_CONTROLLER = None
+
+
+def one_blas_thread():
+    """A context in which the BLAS libraries loaded so far use one thread.
+
+    The loop multiplies small matrices (the "lite" and ORB detectors' index, 64-d
+    descriptors), which a second OpenBLAS thread does not speed up: it spins between
+    calls. On the composites' learning frames (``curiosa bench loop``, 300 frames, two
+    cores) a "lite" learner took 38 against 85 ms of CPU per frame with one thread, at
+    the same wall-clock time. The libraries' own setting is back on leaving. Entering
+    costs about 0.06 ms (``threadpoolctl``'s controller is made once, at the first use).
+    """
+    global _BLAS_CONTROLLER
+    if _BLAS_CONTROLLER is None:
+        from threadpoolctl import ThreadpoolController  # a dependency of scikit-learn
+
+        _BLAS_CONTROLLER = ThreadpoolController()
+    return _BLAS_CONTROLLER.limit(limits=1, user_api="blas")
+
+
 class RecentFrames:
     """The frames a learning loop keeps for its cascades' negatives, each held once.
 
@@ -982,7 +1003,13 @@ class ObjectLearner:
                                     aspects=self.cascade_aspects_)
 
     def step(self, image: np.ndarray, image_id: str, source: str | None = None) -> StepResult:
-        """Process one frame (detect, extract, group, learn) as one memory step."""
+        """Process one frame (detect, extract, group, learn) as one memory step.
+
+        BLAS runs on one thread meanwhile (:func:`one_blas_thread`)."""
+        with one_blas_thread():
+            return self._step(image, image_id, source)
+
+    def _step(self, image: np.ndarray, image_id: str, source: str | None) -> StepResult:
         from .extraction import extract_objects_scaled
 
         t0 = time.perf_counter()
