@@ -51,7 +51,7 @@ __all__ = ["CascadeDetection", "LOOP_CASCADE_PARAMS", "ObjectLearner", "StepResu
            "CASCADE_SIZE_RANGE", "RecentFrames", "best_cascade_windows", "cascade_colour_box",
            "cascade_negatives",
            "cascade_window_sides", "check_cascade_params", "fragment_aspect", "load_cascade",
-           "other_object_groups", "raw_cascade_windows"]
+           "one_blas_thread", "other_object_groups", "raw_cascade_windows"]
 
 
 @dataclass
@@ -109,9 +109,10 @@ def one_blas_thread():
 
     The loop multiplies small matrices (the "lite" and ORB detectors' index, 64-d
     descriptors), which a second OpenBLAS thread does not speed up: it spins between
-    calls. On the composites' learning frames (``curiosa bench loop``, 300 frames, two
-    cores) a "lite" learner took 38 against 85 ms of CPU per frame with one thread, at
-    the same wall-clock time. The libraries' own setting is back on leaving. Entering
+    calls. On the composites' learning frames (``curiosa bench loop --frames 300``, two
+    cores, two runs each way in turn) a "lite" learner took 36.1 / 36.5 ms of CPU per
+    frame with one thread against 73.7 / 69.1 ms with two, for the same wall-clock stages;
+    SIFT's CPU did not change. The libraries' own setting is back on leaving. Entering
     costs about 0.06 ms (``threadpoolctl``'s controller is made once, at the first use).
     """
     global _BLAS_CONTROLLER
@@ -967,9 +968,14 @@ class ObjectLearner:
             return False
         pairs = [p for h in [group_id, *sorted(linked - {group_id})]
                  for p in self.memory.fragment_images(h)]
-        trainer = cascade_trainer()(
-            [c for c, _ in pairs], [m for _, m in pairs], negatives, **self.cascade_params
-        )
+        from .detectors.cascade import NoStageTrained
+
+        try:
+            trainer = cascade_trainer()(
+                [c for c, _ in pairs], [m for _, m in pairs], negatives, **self.cascade_params
+            )
+        except NoStageTrained:  # out of time, or of negatives: again at the next training
+            return False
         xml = trainer.to_xml_string()
         meta = {"kind": "opencv cascade XML", "stages": len(trainer.stages_),
                 "weak": sum(len(st) for st, _ in trainer.stages_),

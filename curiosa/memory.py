@@ -166,7 +166,7 @@ def _unpack_descriptor(b: bytes) -> Descriptor:
     try:
         tag, area, width, height, bins, lbins = _DESCRIPTOR_HEAD.unpack_from(b)
         v = np.frombuffer(zlib.decompress(b[_DESCRIPTOR_HEAD.size :]), "<f4")
-    except (struct.error, zlib.error, TypeError) as exc:
+    except (struct.error, zlib.error, TypeError, ValueError) as exc:
         raise ValueError(f"damaged ({exc})") from None
     if tag != _DESCRIPTOR_TAG or len(v) != bins * bins + lbins:
         raise ValueError("damaged (not a descriptor of this schema)")

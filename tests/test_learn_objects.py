@@ -633,3 +633,17 @@ def test_a_group_without_keypoints_has_no_detector_now_or_reopened(tmp_path):
     with Memory(path) as mem:
         reopened = ObjectLearner(mem, min_members=3)
         assert len(reopened.detector) == 0 and reopened.trained_at == {gid: 3}
+
+
+def test_a_cascade_without_a_stage_does_not_stop_the_learning(tmp_path, frames):
+    # the time runs out before the first stage: the step still learns the keypoints, and
+    # the set is tried again at its next training
+    with Memory(tmp_path / "t.mem") as mem:
+        learner = ObjectLearner(mem, min_members=3, cascade=True,
+                                cascade_params={**SMALL_CASCADE, "max_training_time": 1e-9})
+        trained = []
+        for fid, img, _ in frames:
+            trained += learner.step(img, fid).trained
+        assert trained and len(learner.detector) >= 1
+        assert learner.cascades == {} and mem.detectors("cascade-opencv-xml") == []
+        assert mem.n_steps == len(frames)

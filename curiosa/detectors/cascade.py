@@ -48,6 +48,7 @@ from . import _haar
 
 __all__ = [
     "CascadeTrainer",
+    "NoStageTrained",
     "Stump",
     "augment_positives",
     "boost_stumps",
@@ -59,6 +60,11 @@ __all__ = [
 ]
 
 integral_image = _haar.integral_image
+
+
+class NoStageTrained(ParameterError):
+    """The cascade has no stage: the time budget ran out first, or too few negatives or
+    positives were left (the message says which, from ``stop_reason_``)."""
 
 
 @dataclass(frozen=True)
@@ -637,7 +643,7 @@ class CascadeTrainer:
             )
         bar.close()
         if not self._stumps:
-            raise ParameterError(f"no stage could be trained: {self.stop_reason_}")
+            raise NoStageTrained(f"no stage could be trained: {self.stop_reason_}")
         self._compact()
         self.training_time_ = time.perf_counter() - t0
         del self._all_rects, self._all_weights
