@@ -964,3 +964,36 @@ def test_a_detector_rebuilt_from_the_same_templates_finds_the_same():
         det.close()
     assert found[0] == found[1]
     assert sum(len(f) for f in found[0]) >= len(frames) // 2
+
+
+@pytest.mark.parametrize("method", ["lite", "orb"])
+def test_ivf_lists_are_kept_while_objects_are_added_and_retrained_when_they_grow(method):
+    from curiosa.detectors.keypoints import IVF_RETRAIN_GROWTH, _BinaryIVFIndex, _IVFIndex
+
+    ivf = _BinaryIVFIndex if method == "orb" else _IVFIndex
+    det = KeypointDetector(method, budget_ms=None, index="ivf")
+    s = scene(OBJ_IDS[0], HELD_OUT[0], None, 0, seed=1)
+    trained_on = []
+    for k, o in enumerate(OBJ_IDS * 2):  # each object twice: the second time it is replaced
+        pairs = [view(o, a) for a in (LEARN if k < len(OBJ_IDS) else LEARN[::2])]
+        det.fit_object(o, [c for c, _ in pairs], [m for _, m in pairs])
+        det.detect(s.image)  # builds the index
+        n, ix = len(det._idx_data), det._index
+        trained_on.append((n, ix.n_trained_))
+        assert ix.n_trained_ / IVF_RETRAIN_GROWTH <= n <= IVF_RETRAIN_GROWTH * ix.n_trained_
+        # the kept lists are those the same lists give every descriptor afresh
+        again = ivf(det._idx_data, probes=det.probes, like=ix)
+        assert np.array_equal(again.assign_, ix.assign_)
+        q = det._idx_data[::7]
+        for a, b in zip(again.knnSearch(q, 4), ix.knnSearch(q, 4), strict=True):
+            assert np.array_equal(a, b)
+    # each build kept the lists, or trained them on what it had when it could not
+    kept = retrained = 0
+    for (n, t), (_, before) in zip(trained_on[1:], trained_on, strict=False):
+        assert t in (before, n)
+        kept += t == before
+        retrained += t == n != before
+    assert trained_on[0][0] == trained_on[0][1] and kept >= 3 and retrained >= 1
+    if method == "lite":  # (ORB finds few of these plain views at all)
+        assert _hit(det, s, OBJ_IDS[0])
+    det.close()

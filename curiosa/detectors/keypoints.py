@@ -87,6 +87,10 @@ LEGACY_RATIO = 0.85
 #: Frame descriptors looked up in the template index per call; the frame budget is checked
 #: between calls (256 lookups take about 5-10 ms on one core).
 QUERY_CHUNK = 256
+#: An IVF index's lists are trained again when the descriptors have grown (or shrunk) by
+#: this factor since they were (``KeypointDetector._build_ivf``); in between, a rebuild
+#: keeps them: their number, 2.5 sqrt(n), is then within a factor 1.4 of what it would be.
+IVF_RETRAIN_GROWTH = 2.0
 
 
 def _make_extractor(method: str, nfeatures: int, frame: bool = False):
@@ -1271,26 +1275,39 @@ class _IVFIndex:
     neighbours, which the ratio test against the nearest *other object* needs: 85 % of
     an exact search's ratio-test matches instead of 44 %, and a quarter of the spurious
     ones.
+
+    ``like``: take that index's lists, projection and code scale instead of training
+    them (the k-means is what building costs), and ``assign``: each row's list when known
+    (else the nearest centre's); :class:`KeypointDetector` rebuilds its index so while
+    the descriptors are within a factor of :data:`IVF_RETRAIN_GROWTH` of those the lists
+    were trained on (``n_trained_``).
     """
 
     def __init__(self, data: np.ndarray, probes: int = 4, n_lists: int | None = None,
                  iterations: int = 6, seed: int = 0, code_dims: int | None = -1,
-                 extra: int = 2):
+                 extra: int = 2, like: _IVFIndex | None = None,
+                 assign: np.ndarray | None = None):
         X = np.ascontiguousarray(data, np.float32)
         n = len(X)
-        C = int(n_lists) if n_lists else max(1, int(round(2.5 * math.sqrt(n))))
-        C = min(C, n)
-        rng = np.random.default_rng(seed)
-        train = X if n <= 48 * C else X[np.sort(rng.choice(n, 48 * C, replace=False))]
-        cen = train[np.sort(rng.choice(len(train), C, replace=False))].copy()
-        for _ in range(iterations):
-            a = self._nearest(train, cen)
-            cnt = np.bincount(a, minlength=C)
-            sums = np.zeros_like(cen)
-            np.add.at(sums, a, train)
-            nz = cnt > 0
-            cen[nz] = sums[nz] / cnt[nz, None]
-        a = self._nearest(X, cen)
+        if like is not None:  # its lists, projection and code scale (see n_trained_)
+            cen, C = like.centroids, len(like.centroids)
+            self.n_trained_ = like.n_trained_
+        else:
+            C = int(n_lists) if n_lists else max(1, int(round(2.5 * math.sqrt(n))))
+            C = min(C, n)
+            rng = np.random.default_rng(seed)
+            train = X if n <= 48 * C else X[np.sort(rng.choice(n, 48 * C, replace=False))]
+            cen = train[np.sort(rng.choice(len(train), C, replace=False))].copy()
+            for _ in range(iterations):
+                a = self._nearest(train, cen)
+                cnt = np.bincount(a, minlength=C)
+                sums = np.zeros_like(cen)
+                np.add.at(sums, a, train)
+                nz = cnt > 0
+                cen[nz] = sums[nz] / cnt[nz, None]
+            self.n_trained_ = n
+        a = self._nearest(X, cen) if assign is None else np.asarray(assign, np.int64)
+        self.assign_ = a  # each row's list, in the order of ``data``
         order = np.argsort(a, kind="stable")
         self.centroids = cen
         self._c2 = np.ascontiguousarray((cen * cen).sum(axis=1), np.float32)
@@ -1298,17 +1315,21 @@ class _IVFIndex:
         self.offsets = np.r_[0, np.cumsum(np.bincount(a, minlength=C))].astype(np.int64)
         self.ids = order.astype(np.int32)
         self.data = np.ascontiguousarray(X[order])
-        if code_dims == -1:
-            code_dims = max(1, X.shape[1] // 2)
-        if code_dims is not None and code_dims < X.shape[1]:
-            # codes of the leading principal components (distances then approximate)
-            self.mean = X.mean(axis=0)
-            _, _, vt = np.linalg.svd(X[:: max(1, n // 20000)] - self.mean, full_matrices=False)
-            self.rot = np.ascontiguousarray(vt[:code_dims].T, np.float32)
+        if like is not None:
+            self.mean, self.rot, self.scale = like.mean, like.rot, like.scale
         else:
-            self.mean, self.rot = None, None
-        Y = self._project(X)
-        self.scale = np.float32(127.0 / max(float(np.abs(Y).max()), 1e-12))
+            if code_dims == -1:
+                code_dims = max(1, X.shape[1] // 2)
+            if code_dims is not None and code_dims < X.shape[1]:
+                # codes of the leading principal components (distances then approximate)
+                self.mean = X.mean(axis=0)
+                _, _, vt = np.linalg.svd(X[:: max(1, n // 20000)] - self.mean,
+                                         full_matrices=False)
+                self.rot = np.ascontiguousarray(vt[:code_dims].T, np.float32)
+            else:
+                self.mean, self.rot = None, None
+            Y = self._project(X)
+            self.scale = np.float32(127.0 / max(float(np.abs(Y).max()), 1e-12))
         codes = self._quantise(self._project(self.data))
         # each list's codes dimension by dimension (see :func:`_ivf_scan`)
         bounds = zip(self.offsets[:-1].tolist(), self.offsets[1:].tolist(), strict=True)
@@ -1323,6 +1344,10 @@ class _IVFIndex:
         for a in range(0, len(X), chunk):
             out[a : a + chunk] = (c2[None] - 2.0 * (X[a : a + chunk] @ cen.T)).argmin(axis=1)
         return out
+
+    def nearest_lists(self, X: np.ndarray) -> np.ndarray:
+        """The list of each row of ``X`` (its nearest centre)."""
+        return self._nearest(np.ascontiguousarray(X, np.float32), self.centroids)
 
     def _project(self, X):
         return X if self.rot is None else (X - self.mean) @ self.rot
@@ -1428,29 +1453,42 @@ class _BinaryIVFIndex:
     """
 
     def __init__(self, data: np.ndarray, probes: int = 4, n_lists: int | None = None,
-                 iterations: int = 6, seed: int = 0):
+                 iterations: int = 6, seed: int = 0, like: _BinaryIVFIndex | None = None,
+                 assign: np.ndarray | None = None):
         data = np.ascontiguousarray(data, np.uint8)
         if data.ndim != 2 or data.shape[1] % 8:
             raise ParameterError(f"binary descriptors must be (n, 8k) uint8, got {data.shape}")
         X = data.view(np.uint64)
         n = len(X)
-        C = int(n_lists) if n_lists else max(1, int(round(2.5 * math.sqrt(n))))
-        C = min(C, n)
-        rng = np.random.default_rng(seed)
-        pick = np.arange(n) if n <= 48 * C else np.sort(rng.choice(n, 48 * C, replace=False))
-        train, train_bits = X[pick], np.unpackbits(data[pick], axis=1)
-        cen = train[np.sort(rng.choice(len(train), C, replace=False))].copy()
-        for _ in range(iterations):
-            votes, size = _bit_votes(train_bits, _hamming_nearest(train, cen), C)
-            nz = size > 0  # an emptied list keeps its centre
-            cen[nz] = np.packbits(2 * votes[nz] > size[nz, None], axis=1).view(np.uint64)
-        a = _hamming_nearest(X, cen)
+        if like is not None:  # its lists (as _IVFIndex's ``like``)
+            cen, C = like.centroids, len(like.centroids)
+            self.n_trained_ = like.n_trained_
+        else:
+            C = int(n_lists) if n_lists else max(1, int(round(2.5 * math.sqrt(n))))
+            C = min(C, n)
+            rng = np.random.default_rng(seed)
+            pick = (np.arange(n) if n <= 48 * C
+                    else np.sort(rng.choice(n, 48 * C, replace=False)))
+            train, train_bits = X[pick], np.unpackbits(data[pick], axis=1)
+            cen = train[np.sort(rng.choice(len(train), C, replace=False))].copy()
+            for _ in range(iterations):
+                votes, size = _bit_votes(train_bits, _hamming_nearest(train, cen), C)
+                nz = size > 0  # an emptied list keeps its centre
+                cen[nz] = np.packbits(2 * votes[nz] > size[nz, None], axis=1).view(np.uint64)
+            self.n_trained_ = n
+        a = _hamming_nearest(X, cen) if assign is None else np.asarray(assign, np.int64)
+        self.assign_ = a  # each row's list, in the order of ``data``
         order = np.argsort(a, kind="stable")
         self.centroids = np.ascontiguousarray(cen)
         self.offsets = np.r_[0, np.cumsum(np.bincount(a, minlength=C))].astype(np.int64)
         self.ids = order.astype(np.int32)
         self.data = np.ascontiguousarray(X[order])
         self.probes = max(1, min(int(probes), C))
+
+    def nearest_lists(self, X: np.ndarray) -> np.ndarray:
+        """The list of each row of ``X`` ((n, 8k) uint8; its nearest centre)."""
+        return _hamming_nearest(np.ascontiguousarray(X, np.uint8).view(np.uint64),
+                                self.centroids)
 
     def knnSearch(self, q, k, params=None):  # noqa: N802 - FLANN's name
         q = np.ascontiguousarray(q, np.uint8).view(np.uint64)
@@ -1867,6 +1905,9 @@ class KeypointDetector:
         self.probes = int(probes)
         self.models: dict[int, ObjectModel] = {}
         self._index = None
+        # the IVF index last built and each template's lists in it (see _build_ivf)
+        self._ivf_last: _IVFIndex | _BinaryIVFIndex | None = None
+        self._ivf_lists: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
         self._extractor = _make_extractor(method, self.frame_features, frame=True)
         self._lock = threading.Lock()
         self._pool: ThreadPoolExecutor | None = None
@@ -2035,8 +2076,7 @@ class KeypointDetector:
             return
         self._idx_data = np.ascontiguousarray(np.vstack(descs))  # flann keeps a pointer
         if self._index_kind() == "ivf":
-            ivf = _BinaryIVFIndex if self.method == "orb" else _IVFIndex
-            self._index = ivf(self._idx_data, probes=self.probes)
+            self._build_ivf(descs)
         else:
             if self.method != "orb":
                 params = {"algorithm": 1, "trees": 4}  # randomised kd-trees
@@ -2057,6 +2097,39 @@ class KeypointDetector:
         self._idx_tmpl = np.concatenate(tmpl)
         self._idx_pts = np.concatenate(pts).astype(np.float32)
         self._idx_known = np.isfinite(self._idx_pts[:, 2:]).all(axis=1)
+
+    def _build_ivf(self, descs: list[np.ndarray]) -> None:
+        """The IVF index of the templates' descriptors (``descs``, in ``_tlist`` order).
+
+        Training its lists (k-means) is what building costs, and the learning loop adds
+        or replaces an object every few frames: with 200 objects, a rebuild took 0.9 s of
+        the loop's 0.34 s per frame ("lite", the composites' frames 1,700-1,800; ``curiosa
+        bench loop``). So the lists of the last training are kept while the descriptors
+        stay within a factor of :data:`IVF_RETRAIN_GROWTH` of those they were trained on,
+        and each template's rows keep their lists from one build to the next: only a new
+        template's rows are assigned.
+        """
+        ivf = _BinaryIVFIndex if self.method == "orb" else _IVFIndex
+        n, prev = len(self._idx_data), self._ivf_last
+        if prev is not None and prev.n_trained_ / IVF_RETRAIN_GROWTH <= n <= (
+                IVF_RETRAIN_GROWTH * prev.n_trained_):
+            parts: list[np.ndarray | None] = []
+            for key, d in zip(self._tlist, descs, strict=True):
+                hit = self._ivf_lists.get(key)
+                parts.append(hit[1] if hit is not None and hit[0] is d else None)
+            new = [d for d, a in zip(descs, parts, strict=True) if a is None]
+            if new:
+                fresh = iter(np.split(prev.nearest_lists(np.vstack(new)),
+                                      np.cumsum([len(d) for d in new])[:-1]))
+                parts = [next(fresh) if a is None else a for a in parts]
+            self._index = ivf(self._idx_data, probes=self.probes, like=prev,
+                              assign=np.concatenate(parts))
+        else:
+            self._index = ivf(self._idx_data, probes=self.probes)
+        ends = np.cumsum([len(d) for d in descs])
+        self._ivf_lists = {key: (d, self._index.assign_[e - len(d) : e])
+                           for key, d, e in zip(self._tlist, descs, ends.tolist(), strict=True)}
+        self._ivf_last = self._index
 
     def _index_candidates(self, fpts, fdesc, labels, deadline=None, stats=None,
                           exclude=None):
