@@ -9,7 +9,6 @@ import pytest
 
 from curiosa.bench.loop import run_loop_bench
 from curiosa.errors import DatasetError, ParameterError
-from curiosa.memory import Memory
 
 FIXTURES = Path(__file__).parent / "fixtures"
 
@@ -26,17 +25,9 @@ def _coil(root: Path) -> Path:
 
 
 @pytest.mark.timeout(600)
-def test_bench_loop_runs_the_learning_loop_and_reports(tmp_path, monkeypatch):
+def test_bench_loop_runs_the_learning_loop_and_reports(tmp_path):
     coil = _coil(tmp_path / "coil")
     bgs = [FIXTURES / "saliency_mini"]
-    kept = []
-    real_memory_init = Memory.__init__
-
-    def spy(self, path, *a, **kw):  # where the runs' memories are (a temporary folder)
-        kept.append(Path(path))
-        real_memory_init(self, path, *a, **kw)
-
-    monkeypatch.setattr(Memory, "__init__", spy)
     res = run_loop_bench(coil, bgs, frames=20, methods=("lite",), sample=8, out=tmp_path,
                          progress=False, n_objects=2, learn_views=27, cascade=True,
                          cascade_seconds=2.0)
@@ -55,9 +46,7 @@ def test_bench_loop_runs_the_learning_loop_and_reports(tmp_path, monkeypatch):
     assert "lite" in res["summary"] and "--cascade --cascade-seconds 2" in saved["rerun"]
     md = (tmp_path / "loop.md").read_text()
     assert "| memory file (MB) |" in md and "loop.png" in md
-    # the warm-up memory and the run's memory: the run's is gone with its folder
-    assert [p.name for p in kept[:2]] == ["warm-lite.mem", "loop-lite.mem"]
-    assert not kept[1].exists()
+    # (the run's memory is reopened in the run: it checks that nothing was lost)
 
 
 def test_bench_loop_errors_name_the_problem(tmp_path):
@@ -70,4 +59,6 @@ def test_bench_loop_errors_name_the_problem(tmp_path):
         run_loop_bench(tmp_path, bgs, cascade=True, cascade_seconds=0, out=tmp_path)
     with pytest.raises(DatasetError, match="COIL-100"):
         run_loop_bench(tmp_path / "no coil", bgs, out=tmp_path, n_objects=2, learn_views=27)
+    with pytest.raises(ParameterError, match="learn_views"):
+        run_loop_bench(tmp_path, bgs, out=tmp_path, learn_views=30)
     assert not (tmp_path / "loop.md").exists()

@@ -423,13 +423,17 @@ def test_approximate_ivf_finds_most_true_nearest_neighbours():
 
 def test_index_option_defaults_and_validation(lite, sift):
     assert lite.index == "auto" and lite._index_kind() == "ivf"
-    assert sift._index_kind() == "flann"
+    assert sift._index_kind() == "ivf"  # since session 25
     lite._build_index()
     sift._build_index()
     from curiosa.detectors.keypoints import _IVFIndex
 
-    assert isinstance(lite._index, _IVFIndex)
-    assert not isinstance(sift._index, _IVFIndex)
+    assert isinstance(lite._index, _IVFIndex) and isinstance(sift._index, _IVFIndex)
+    flann = KeypointDetector("sift", index="flann")
+    for m in sift.models.values():
+        flann.add(m)
+    flann._build_index()
+    assert not isinstance(flann._index, _IVFIndex)
     orb = KeypointDetector("orb")
     assert orb._index_kind() == "ivf"
     assert KeypointDetector("orb", index="flann")._index_kind() == "flann"
@@ -439,9 +443,9 @@ def test_index_option_defaults_and_validation(lite, sift):
         KeypointDetector("lite", probes=0)
 
 
-def test_lite_with_flann_index_and_sift_with_ivf_still_detect(lite, sift):
+def test_both_float_methods_still_detect_with_a_flann_index(lite, sift):
     s = scene(16, 10, 19, 0, seed=2)
-    for base, index in ((lite, "flann"), (sift, "ivf")):
+    for base, index in ((lite, "flann"), (sift, "flann")):
         det = KeypointDetector(base.method, budget_ms=None, threads=1, index=index)
         for m in base.models.values():
             det.add(m)
@@ -956,7 +960,7 @@ def test_a_detector_rebuilt_from_the_same_templates_finds_the_same():
               for a in (10, 30, 60) for d in (None, 16 if o != 16 else 1) for bg in (0, 1)]
     found = []
     for other_draws in (1, 12345):
-        det = _trained("sift")
+        det = _trained("sift", index="flann")
         cv2.setRNGSeed(other_draws)
         cv2.randu(np.zeros(100, np.float32), 0, 1)
         found.append([sorted((d.label, d.inliers, d.bbox) for d in det.detect(f))

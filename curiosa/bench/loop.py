@@ -8,10 +8,10 @@ with ``learn-objects``'s defaults (``robot-mbd``, its grouping thresholds, a det
 group of 5 fragments, the 33 ms detection budget).
 
 For each keypoint method (SIFT, the thesis's kind, and the fast "lite" ones) a learner
-starts from an empty memory in a temporary folder and takes the frames in order, in this
-process, after a warm-up of three frames on another memory (numba compiles its kernels
-at their first call); the methods run one after the other, so compare them as ratios measured under
-the same load (the load average is recorded). Per frame: the wall-clock milliseconds of
+starts from an empty memory in a temporary folder and takes the frames in order, in a
+process of its own (its resident set is then its own), after a warm-up of three frames
+on another memory (numba compiles its kernels at their first call); the methods run one
+after the other (the load average is recorded). Per frame: the wall-clock milliseconds of
 the step's three stages (:class:`curiosa.learning.StepResult`: detection, extraction,
 grouping and learning) and the step's CPU time; every ``sample`` frames, the resident set
 (``VmRSS``), the groups and the detectors. At the end: the memory file's size and the
@@ -27,6 +27,7 @@ Writes ``loop.md``, ``loop.json`` and ``loop.png`` (ms per frame and RSS along t
 from __future__ import annotations
 
 import json
+import multiprocessing
 import os
 import platform
 import tempfile
@@ -56,14 +57,19 @@ def _rss_mb() -> float:
     return float("nan")
 
 
-def _run_one(learn_scenes, method: str, n_frames: int, cascade: bool,
-             cascade_seconds: float, sample: int, folder: Path, progress: bool) -> dict:
+def _run_one(job: tuple) -> dict:
+    """One method's run, in a process of its own (see :func:`run_loop_bench`)."""
     from tqdm import tqdm
 
     from ..grouping import grouper_for
     from ..learning import LOOP_CASCADE_PARAMS, ObjectLearner
     from ..memory import Memory
+    from ..objects_bench import bench_scenes
 
+    (scene_args, frames, method, cascade, cascade_seconds, sample, folder, progress) = job
+    folder = Path(folder)
+    _, _, _, learn_scenes, _, _ = bench_scenes(*scene_args)
+    n_frames = len(learn_scenes) if frames is None else min(int(frames), len(learn_scenes))
     path = folder / f"loop-{method}.mem"
     params = {"max_training_time": cascade_seconds} if cascade else None
     # warm-up on a throwaway memory: numba compiles the extraction's and the method's
@@ -231,7 +237,7 @@ def run_loop_bench(coil, backgrounds, seed: int = 0, frames: int | None = None,
     n_objects, learn_views : int, default 20 and 108
         The objects shown and the frames per object (``bench_scenes``; for quick checks).
     """
-    from ..objects_bench import bench_scenes
+    from ..objects_bench import coil_learn_angles
 
     methods = tuple(methods)
     if not methods or any(m not in ("sift", "lite", "orb") for m in methods):
@@ -243,14 +249,19 @@ def run_loop_bench(coil, backgrounds, seed: int = 0, frames: int | None = None,
     if cascade and not cascade_seconds > 0:
         raise ParameterError(f"cascade_seconds must be > 0, got {cascade_seconds!r}")
     t0 = time.perf_counter()
-    _, _, _, learn_scenes, _, _ = bench_scenes(coil, backgrounds, n_objects, seed, 0,
-                                               learn_views)
-    n = len(learn_scenes) if frames is None else min(int(frames), len(learn_scenes))
+    scene_args = (coil, backgrounds, n_objects, seed, 0, learn_views)
+    coil_learn_angles(learn_views)  # a wrong count is refused here, not in the child
     runs = []
+    # each method in a fresh process: its resident set is its own, not what the run
+    # before it left to the allocator
+    ctx = multiprocessing.get_context("spawn")
     with tempfile.TemporaryDirectory(prefix="curiosa-loop-") as tmp:
         for m in methods:
-            runs.append(_run_one(learn_scenes, m, n, cascade, cascade_seconds, sample,
-                                 Path(tmp), progress))
+            with ctx.Pool(1) as pool:
+                runs.append(pool.apply(_run_one, ((scene_args, frames, m, cascade,
+                                                   cascade_seconds, sample, tmp,
+                                                   progress),)))
+    n = runs[0]["frames"]
     rerun = ["curiosa bench loop"]
     if seed:
         rerun.append(f"--seed {seed}")

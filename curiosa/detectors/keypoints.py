@@ -1776,8 +1776,8 @@ class KeypointDetector:
         (in chunks of ``QUERY_CHUNK`` frame descriptors, strongest first) and templates
         not started by then are skipped. None = try every template.
     strategy : {"index", "templates"}, default "index"
-        ``"index"``: one approximate nearest-neighbour index (see ``index``: FLANN kd-trees
-        for SIFT, inverted files for "lite" and ORB) over the descriptors of every
+        ``"index"``: one approximate nearest-neighbour index (see ``index``: inverted
+        files by default, or FLANN's kd-trees) over the descriptors of every
         template; each frame descriptor is matched
         once, the ratio test compares its nearest neighbour with the nearest one of a
         *different object* (Lowe 2004: neighbouring views of one object share points);
@@ -1794,8 +1794,12 @@ class KeypointDetector:
         re-ranked on the floats, :class:`_IVFIndex`, which finds many more of the true
         nearest neighbours than kd-trees at the same cost; ORB: k-majority lists, exact
         Hamming distances within them, :class:`_BinaryIVFIndex`, about a sixth of LSH's
-        lookup time for the same detections). "auto": FLANN for SIFT, the inverted file
-        for "lite" and ORB.
+        lookup time for the same detections). "auto": the inverted file. SIFT took FLANN
+        until session 25; on the COIL composites (``curiosa bench objects``, seeds 0 / 1)
+        the inverted file finds 50.0 / 67.8 % of the held-out views at 0.18 / 0.11 %
+        false positives against FLANN's 47.2 / 68.3 % at 0.23 / 0.13 %, in less time, and
+        a learning loop can keep its lists from one training to the next
+        (:data:`IVF_RETRAIN_GROWTH`), where FLANN's trees are built afresh.
     probes : int, default 4
         Lists of the inverted file searched per frame descriptor.
     frame_scale : float, default 1
@@ -2054,8 +2058,8 @@ class KeypointDetector:
 
     # -- strategy "index": one nearest-neighbour index over all templates ------------------
     def _index_kind(self) -> str:
-        if self.index == "auto":
-            return "flann" if self.method == "sift" else "ivf"
+        if self.index == "auto":  # SIFT too since session 25 (docs/objects.md)
+            return "ivf"
         return self.index
 
     def _build_index(self) -> None:
