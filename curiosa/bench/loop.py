@@ -257,10 +257,14 @@ def run_loop_bench(coil, backgrounds, seed: int = 0, frames: int | None = None,
     ctx = multiprocessing.get_context("spawn")
     with tempfile.TemporaryDirectory(prefix="curiosa-loop-") as tmp:
         for m in methods:
-            with ctx.Pool(1) as pool:
+            pool = ctx.Pool(1)
+            try:
                 runs.append(pool.apply(_run_one, ((scene_args, frames, m, cascade,
                                                    cascade_seconds, sample, tmp,
                                                    progress),)))
+            finally:  # a child left to finish cleans up its own locks (tqdm's)
+                pool.close()
+                pool.join()
     n = runs[0]["frames"]
     rerun = ["curiosa bench loop"]
     if seed:

@@ -2106,9 +2106,9 @@ class KeypointDetector:
         """The IVF index of the templates' descriptors (``descs``, in ``_tlist`` order).
 
         Training its lists (k-means) is what building costs, and the learning loop adds
-        or replaces an object every few frames: with 200 objects, a rebuild took 0.9 s of
-        the loop's 0.34 s per frame ("lite", the composites' frames 1,700-1,800; ``curiosa
-        bench loop``). So the lists of the last training are kept while the descriptors
+        or replaces an object every few frames: with 209 objects ("lite", the composites'
+        frames 1,700-1,800 in ``curiosa bench loop``), 32 builds of 0.9 s each took 29 of
+        those 100 frames' 34 s. So the lists of the last training are kept while the descriptors
         stay within a factor of :data:`IVF_RETRAIN_GROWTH` of those they were trained on,
         and each template's rows keep their lists from one build to the next: only a new
         template's rows are assigned.
