@@ -7,13 +7,12 @@ from typing import Annotated
 
 import typer
 
+from .objects import BACKGROUNDS, COIL, BackgroundsOption, CoilOption
+
 
 def bench_loop_command(
-    coil: Annotated[Path, typer.Option(help="COIL-100 folder.")] = Path(
-        "../shared/data/coil100"),
-    backgrounds: Annotated[list[Path], typer.Option(
-        "--backgrounds", help="Saliency dataset folders (images/ + masks/) for backgrounds.")
-    ] = [Path("../shared/data/saliency/SOD"), Path("../shared/data/saliency/ECSSD")],  # noqa: B006
+    coil: CoilOption = COIL,
+    backgrounds: BackgroundsOption = BACKGROUNDS,
     seed: Annotated[int, typer.Option(help="The scenes' seed (as bench objects).")] = 0,
     frames: Annotated[int | None, typer.Option(
         help="Learning frames taken, in order (default: all 2,160).")] = None,

@@ -322,12 +322,17 @@ def _learn(mem, memory, images, video, camera, out, min_members, method, p, conf
     )
 
 
+#: The composites' data, as ``bench objects`` and ``bench loop`` take it.
+CoilOption = Annotated[Path, typer.Option(help="COIL-100 folder.")]
+COIL = Path("../shared/data/coil100")
+BackgroundsOption = Annotated[list[Path], typer.Option(
+    "--backgrounds", help="Saliency dataset folders (images/ + masks/) for backgrounds.")]
+BACKGROUNDS = [Path("../shared/data/saliency/SOD"), Path("../shared/data/saliency/ECSSD")]
+
+
 def bench_objects_command(
-    coil: Annotated[Path, typer.Option(help="COIL-100 folder.")] = Path(
-        "../shared/data/coil100"),
-    backgrounds: Annotated[list[Path], typer.Option(
-        "--backgrounds", help="Saliency dataset folders (images/ + masks/) for backgrounds.")
-    ] = [Path("../shared/data/saliency/SOD"), Path("../shared/data/saliency/ECSSD")],  # noqa: B006
+    coil: CoilOption = COIL,
+    backgrounds: BackgroundsOption = BACKGROUNDS,
     objects: Annotated[int, typer.Option(help="Objects learned.")] = 20,
     scale_objects: Annotated[int, typer.Option(help="Objects learned for the 33 ms "
                                                "frame-budget test.")] = 50,

@@ -1262,6 +1262,16 @@ def _ivf_scan(Qq, Q, Xq, X, ids, offs, cdist, c2, n_probe, k, kq):
     return I, D
 
 
+def _ivf_training_rows(n: int, n_lists: int | None, seed: int):
+    """An inverted file's list count (about ``2.5 sqrt(n)``), the rows its lists are
+    trained on (all, or a seeded sample of 48 per list) and, among those, the first
+    centres'."""
+    C = min(int(n_lists) if n_lists else max(1, int(round(2.5 * math.sqrt(n)))), n)
+    rng = np.random.default_rng(seed)
+    pick = np.arange(n) if n <= 48 * C else np.sort(rng.choice(n, 48 * C, replace=False))
+    return C, pick, np.sort(rng.choice(len(pick), C, replace=False))
+
+
 class _IVFIndex:
     """Inverted-file nearest-neighbour index (float descriptors, L2).
 
@@ -1293,11 +1303,9 @@ class _IVFIndex:
             cen, C = like.centroids, len(like.centroids)
             self.n_trained_ = like.n_trained_
         else:
-            C = int(n_lists) if n_lists else max(1, int(round(2.5 * math.sqrt(n))))
-            C = min(C, n)
-            rng = np.random.default_rng(seed)
-            train = X if n <= 48 * C else X[np.sort(rng.choice(n, 48 * C, replace=False))]
-            cen = train[np.sort(rng.choice(len(train), C, replace=False))].copy()
+            C, pick, first = _ivf_training_rows(n, n_lists, seed)
+            train = X[pick]
+            cen = train[first].copy()
             for _ in range(iterations):
                 a = self._nearest(train, cen)
                 cnt = np.bincount(a, minlength=C)
@@ -1464,13 +1472,9 @@ class _BinaryIVFIndex:
             cen, C = like.centroids, len(like.centroids)
             self.n_trained_ = like.n_trained_
         else:
-            C = int(n_lists) if n_lists else max(1, int(round(2.5 * math.sqrt(n))))
-            C = min(C, n)
-            rng = np.random.default_rng(seed)
-            pick = (np.arange(n) if n <= 48 * C
-                    else np.sort(rng.choice(n, 48 * C, replace=False)))
+            C, pick, first = _ivf_training_rows(n, n_lists, seed)
             train, train_bits = X[pick], np.unpackbits(data[pick], axis=1)
-            cen = train[np.sort(rng.choice(len(train), C, replace=False))].copy()
+            cen = train[first].copy()
             for _ in range(iterations):
                 votes, size = _bit_votes(train_bits, _hamming_nearest(train, cen), C)
                 nz = size > 0  # an emptied list keeps its centre
