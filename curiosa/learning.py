@@ -34,6 +34,7 @@ import cv2
 import numpy as np
 
 from ._validate import check_int
+from .detectors._haar import group_rectangles_kernel
 from .detectors.keypoints import (
     Detection,
     KeypointDetector,
@@ -489,10 +490,12 @@ def best_cascade_windows(raw: dict[int, np.ndarray], min_neighbours: int = 3,
     ``bench objects --group-cascades``.
 
     Each cascade's raw windows are grouped as ``detectMultiScale`` groups them
-    (``cv2.groupRectangles``, eps 0.2; a group needs more than ``min_neighbours``
-    windows) and the group with most windows is its detection, since an object is in a
-    frame at most once. Then one place shows one object: strongest first, a detection
-    whose centre lies in a kept detection of another cascade is dropped, or, given
+    (``cv2.groupRectangles``'s rule and output, eps 0.2,
+    :func:`curiosa.detectors._haar.group_rectangles_kernel`; a group needs more than
+    ``min_neighbours`` windows) and the group with most windows is its detection, since
+    an object is in a frame at most once. Then one place shows one object: strongest
+    first, a detection whose centre lies in a kept detection of another cascade is
+    dropped, or, given
     ``image`` and ``chroma``, it takes that place when its colours are closer to its own
     group's than the kept detections' to theirs (chromaticity histogram-intersection
     distance, :func:`curiosa.grouping.chroma_distance`, over the window without its
@@ -541,11 +544,12 @@ def best_cascade_windows(raw: dict[int, np.ndarray], min_neighbours: int = 3,
             r = r[(r[:, 2] >= lo) & (r[:, 2] <= hi)]
         if not len(r):
             continue
-        boxes, weights = cv2.groupRectangles([tuple(int(v) for v in b) for b in r],
-                                             int(min_neighbours), 0.2)
-        boxes = np.asarray(boxes).reshape(-1, 4)
+        # cv2.groupRectangles' output, from a kernel that does not compare every pair of
+        # windows: weak cascades pass thousands (session 25: 0.28 s per call, the most of
+        # a 5-s-trained cascade run's detection time; 16,000 windows: 595 against 24 ms)
+        boxes, w = group_rectangles_kernel(np.ascontiguousarray(r, np.int64),
+                                           int(min_neighbours), 0.2)
         if len(boxes):
-            w = np.asarray(weights).ravel()
             best = int(np.argmax(w))
             scored.append(CascadeDetection(gid, tuple(int(v) for v in boxes[best]),
                                            int(w[best])))

@@ -647,3 +647,25 @@ def test_a_cascade_without_a_stage_does_not_stop_the_learning(tmp_path, frames):
         assert trained and len(learner.detector) >= 1
         assert learner.cascades == {} and mem.detectors("cascade-opencv-xml") == []
         assert mem.n_steps == len(frames)
+
+
+def test_the_windows_are_grouped_as_opencv_groups_them():
+    from curiosa.detectors._haar import group_rectangles_kernel
+
+    rng = np.random.default_rng(5)
+    for t in range(400):
+        n = int(rng.integers(0, 40)) if t % 4 else int(rng.integers(40, 300))
+        centres = rng.integers(0, 260, (3, 2))
+        rows = []
+        for _ in range(n):  # windows around a few places, at a cascade's scales
+            cx, cy = centres[rng.integers(0, 3)]
+            side = int(rng.choice([20, 24, 29, 35, 42, 50]))
+            rows.append((int(cx + rng.integers(-8, 9)), int(cy + rng.integers(-8, 9)), side,
+                         side if rng.random() < 0.7 else int(side * 1.3)))
+        r = np.array(rows, np.int64).reshape(-1, 4)
+        threshold = int(rng.integers(0, 6))
+        want, want_w = cv2.groupRectangles([tuple(int(v) for v in b) for b in r], threshold,
+                                           0.2)
+        got, got_w = group_rectangles_kernel(r, threshold, 0.2)
+        assert np.array_equal(np.asarray(want).reshape(-1, 4), got), t
+        assert np.array_equal(np.asarray(want_w).ravel(), got_w), t

@@ -508,3 +508,87 @@ def scan_level(
                              stage_end, stage_thr, n_stages)
             out[j, i] = r == n_stages
     return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _find(parent, i):
+    while parent[i] != i:
+        parent[i] = parent[parent[i]]
+        i = parent[i]
+    return i
+
+
+@numba.njit(cache=True, nogil=True)
+def group_rectangles_kernel(r, group_threshold, eps):
+    """``cv2.groupRectangles(r, group_threshold, eps)`` (OpenCV's objdetect: partition by
+    ``SimilarRects``, the mean rectangle of each class of more than ``group_threshold``,
+    classes inside a stronger one dropped), with the similar pairs found along the
+    rectangles sorted by x instead of among all pairs: two similar rectangles are no
+    farther apart in x than ``eps (w + h) / 2`` of either. ``r``: (n, 4) int64 x, y, w,
+    h. Returns (m, 4) int64 rectangles and (m,) int64 weights, in OpenCV's order."""
+    n = r.shape[0]
+    if group_threshold <= 0 or n == 0:
+        return r.copy(), np.ones(n, np.int64)
+    parent = np.arange(n)
+    order = np.argsort(r[:, 0], kind="mergesort")
+    for a in range(n):
+        i = order[a]
+        xi, yi, wi, hi = r[i, 0], r[i, 1], r[i, 2], r[i, 3]
+        reach = eps * (wi + hi) * 0.5
+        for b in range(a + 1, n):
+            j = order[b]
+            if r[j, 0] - xi > reach:
+                break
+            delta = eps * (min(wi, r[j, 2]) + min(hi, r[j, 3])) * 0.5
+            if (abs(xi - r[j, 0]) <= delta and abs(yi - r[j, 1]) <= delta
+                    and abs(xi + wi - r[j, 0] - r[j, 2]) <= delta
+                    and abs(yi + hi - r[j, 1] - r[j, 3]) <= delta):
+                ri, rj = _find(parent, i), _find(parent, j)
+                if ri != rj:
+                    parent[max(ri, rj)] = min(ri, rj)
+    # classes numbered in the order of their first rectangle, as cv::partition does
+    label = np.full(n, -1, np.int64)
+    cls = np.empty(n, np.int64)
+    nc = 0
+    for i in range(n):
+        root = _find(parent, i)
+        if label[root] < 0:
+            label[root] = nc
+            nc += 1
+        cls[i] = label[root]
+    sums = np.zeros((nc, 4), np.int64)
+    cnt = np.zeros(nc, np.int64)
+    for i in range(n):
+        for k in range(4):
+            sums[cls[i], k] += r[i, k]
+        cnt[cls[i]] += 1
+    mean = np.empty((nc, 4), np.int64)
+    for c in range(nc):
+        s = np.float32(1.0) / np.float32(cnt[c])  # float, rounded to nearest even
+        for k in range(4):
+            mean[c, k] = np.int64(np.rint(np.float32(sums[c, k]) * s))
+    out = np.empty((nc, 4), np.int64)
+    weights = np.empty(nc, np.int64)
+    m = 0
+    for i in range(nc):
+        n1 = cnt[i]
+        if n1 <= group_threshold:
+            continue
+        inside = False
+        for j in range(nc):
+            n2 = cnt[j]
+            if j == i or n2 <= group_threshold:
+                continue
+            dx = np.int64(np.rint(mean[j, 2] * eps))
+            dy = np.int64(np.rint(mean[j, 3] * eps))
+            if (mean[i, 0] >= mean[j, 0] - dx and mean[i, 1] >= mean[j, 1] - dy
+                    and mean[i, 0] + mean[i, 2] <= mean[j, 0] + mean[j, 2] + dx
+                    and mean[i, 1] + mean[i, 3] <= mean[j, 1] + mean[j, 3] + dy
+                    and (n2 > max(3, n1) or n1 < 3)):
+                inside = True
+                break
+        if not inside:
+            out[m] = mean[i]
+            weights[m] = n1
+            m += 1
+    return out[:m], weights[:m]
