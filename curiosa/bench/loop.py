@@ -19,7 +19,9 @@ time to reopen it (:class:`curiosa.memory.Memory` and the learner's detectors). 
 ``cascade=True`` the learner also trains a Viola–Jones cascade per set of linked groups,
 each training cut at ``cascade_seconds`` (the loop's default is 90 s, which makes a run
 take hours), and keeps :data:`curiosa.learning.CASCADE_FRAMES` recent frames for their
-negatives. Detection quality is not measured here: that is ``curiosa bench objects``.
+negatives. Cascades trained that briefly have few stages and pass many windows, so such
+a run's detection costs more per frame than the loop's. Detection quality is not measured
+here: that is ``curiosa bench objects``.
 
 Writes ``loop.md``, ``loop.json`` and ``loop.png`` (ms per frame and RSS along the run).
 """
