@@ -1039,20 +1039,12 @@ class ObjectLearner:
                 if self.cascade:
                     self.frames_.add(image_id, image, [f.bbox for f in frags], gids)
                     held = True
-                for d in dets:
-                    self.memory.add_observation(
-                        "detection",
-                        {"group_id": d.label, "bbox": list(d.bbox), "inliers": d.inliers,
-                         "detector": "keypoints"},
-                        image_id,
-                    )
-                for c in cdets:
-                    self.memory.add_observation(
-                        "detection",
-                        {"group_id": c.label, "bbox": list(c.bbox), "neighbours": c.neighbours,
-                         "detector": "cascade"},
-                        image_id,
-                    )
+                seen = ([{"group_id": d.label, "bbox": list(d.bbox), "inliers": d.inliers,
+                          "detector": "keypoints"} for d in dets]
+                        + [{"group_id": c.label, "bbox": list(c.bbox),
+                            "neighbours": c.neighbours, "detector": "cascade"} for c in cdets])
+                for observation in seen:
+                    self.memory.add_observation("detection", observation, image_id)
                 self._new_cascades, self._dropped_cascades = {}, set()
                 due = self._due(gids)
                 self._look_at_all = False
