@@ -76,9 +76,20 @@ def test_templates_sorted_and_serialisation_round_trip():
     assert n == sorted(n, reverse=True) and n[0] > 20
     m2 = ObjectModel.from_bytes(m.to_bytes())
     assert m2.label == 7 and m2.method == "sift" and len(m2.templates) == len(m.templates)
-    np.testing.assert_array_equal(m2.templates[0].descriptors, m.templates[0].descriptors)
+    for a, b in zip(m.templates, m2.templates, strict=True):
+        for field in ("points", "descriptors", "outline", "angles", "scales"):
+            np.testing.assert_array_equal(getattr(a, field), getattr(b, field))
+        assert a.size == b.size
     with pytest.raises(ParameterError):
         ObjectModel.from_bytes(b"not a model")
+    # as sessions until 25 wrote them (numpy's savez_compressed): still read
+    import io
+
+    z = np.load(io.BytesIO(m.to_bytes()))
+    buf = io.BytesIO()
+    np.savez_compressed(buf, **{k: z[k] for k in z.files})
+    m3 = ObjectModel.from_bytes(buf.getvalue())
+    np.testing.assert_array_equal(m3.templates[-1].descriptors, m.templates[-1].descriptors)
 
 
 def test_time_budget_and_thesis_strategy():

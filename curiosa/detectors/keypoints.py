@@ -42,6 +42,7 @@ import json
 import math
 import threading
 import time
+import zipfile
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
@@ -814,7 +815,7 @@ class ObjectModel:
         return sum(len(t) for t in self.templates)
 
     def to_bytes(self) -> bytes:
-        """Serialise (a compressed ``.npz``; see :meth:`from_bytes`)."""
+        """Serialise (an ``.npz``, deflated; see :meth:`from_bytes`)."""
         arrays: dict[str, np.ndarray] = {}
         meta = {
             "label": int(self.label),
@@ -832,8 +833,15 @@ class ObjectModel:
                 arrays[f"a{i}"] = t.angles
                 arrays[f"z{i}"] = t.scales
         arrays["meta"] = np.frombuffer(json.dumps(meta).encode(), np.uint8)
+        # numpy's own .npz, deflated at level 1 rather than savez_compressed's 6: for 18
+        # SIFT templates (2,383 keypoints) 20 against 114 ms, 424 against 365 KB; the
+        # learning loop writes a model at every training
         buf = io.BytesIO()
-        np.savez_compressed(buf, **arrays)
+        with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_DEFLATED,
+                             compresslevel=1) as zf:
+            for name, a in arrays.items():
+                with zf.open(f"{name}.npy", "w") as f:
+                    np.lib.format.write_array(f, np.asanyarray(a), allow_pickle=False)
         return buf.getvalue()
 
     @classmethod
