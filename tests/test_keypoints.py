@@ -993,13 +993,15 @@ def test_ivf_lists_are_kept_while_objects_are_added_and_retrained_when_they_grow
         pairs = [view(o, a) for a in (LEARN if k < len(OBJ_IDS) else LEARN[::2])]
         det.fit_object(o, [c for c, _ in pairs], [m for _, m in pairs])
         det.detect(s.image)  # builds the index
-        n, ix = len(det._idx_data), det._index
+        data = np.vstack([det.models[lab].templates[r].descriptors for lab, r in det._tlist])
+        n, ix = len(data), det._index
+        assert det._idx_data is None  # (the index and the templates hold the descriptors)
         trained_on.append((n, ix.n_trained_))
         assert ix.n_trained_ / IVF_RETRAIN_GROWTH <= n <= IVF_RETRAIN_GROWTH * ix.n_trained_
         # the kept lists are those the same lists give every descriptor afresh
-        again = ivf(det._idx_data, probes=det.probes, like=ix)
+        again = ivf(data, probes=det.probes, like=ix)
         assert np.array_equal(again.assign_, ix.assign_)
-        q = det._idx_data[::7]
+        q = data[::7]
         for a, b in zip(again.knnSearch(q, 4), ix.knnSearch(q, 4), strict=True):
             assert np.array_equal(a, b)
     # each build kept the lists, or trained them on what it had when it could not

@@ -2093,6 +2093,9 @@ class KeypointDetector:
         self._idx_data = np.ascontiguousarray(np.vstack(descs))  # flann keeps a pointer
         if self._index_kind() == "ivf":
             self._build_ivf(descs)
+            # the inverted file holds its own (sorted) copy, and the templates theirs: a
+            # third one was 256 MB for 330 SIFT objects at the end of `bench loop`
+            self._idx_data = None
         else:
             if self.method != "orb":
                 params = {"algorithm": 1, "trees": 4}  # randomised kd-trees
