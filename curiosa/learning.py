@@ -34,7 +34,7 @@ import cv2
 import numpy as np
 
 from ._validate import check_int
-from .detectors._haar import group_rectangles_kernel
+from .detectors.cascade import NoStageTrained, group_rectangles
 from .detectors.keypoints import (
     Detection,
     KeypointDetector,
@@ -491,7 +491,7 @@ def best_cascade_windows(raw: dict[int, np.ndarray], min_neighbours: int = 3,
 
     Each cascade's raw windows are grouped as ``detectMultiScale`` groups them
     (``cv2.groupRectangles``'s rule and output, eps 0.2,
-    :func:`curiosa.detectors._haar.group_rectangles_kernel`; a group needs more than
+    :func:`curiosa.detectors.cascade.group_rectangles`; a group needs more than
     ``min_neighbours`` windows) and the group with most windows is its detection, since
     an object is in a frame at most once. Then one place shows one object: strongest
     first, a detection whose centre lies in a kept detection of another cascade is
@@ -544,11 +544,7 @@ def best_cascade_windows(raw: dict[int, np.ndarray], min_neighbours: int = 3,
             r = r[(r[:, 2] >= lo) & (r[:, 2] <= hi)]
         if not len(r):
             continue
-        # cv2.groupRectangles' output, from a kernel that does not compare every pair of
-        # windows: weak cascades pass thousands (session 25: 0.28 s per call, the most of
-        # a 5-s-trained cascade run's detection time; 16,000 windows: 595 against 24 ms)
-        boxes, w = group_rectangles_kernel(np.ascontiguousarray(r, np.int64),
-                                           int(min_neighbours), 0.2)
+        boxes, w = group_rectangles(r, min_neighbours, 0.2)  # cv2.groupRectangles'
         if len(boxes):
             best = int(np.argmax(w))
             scored.append(CascadeDetection(gid, tuple(int(v) for v in boxes[best]),
@@ -972,8 +968,6 @@ class ObjectLearner:
             return False
         pairs = [p for h in [group_id, *sorted(linked - {group_id})]
                  for p in self.memory.fragment_images(h)]
-        from .detectors.cascade import NoStageTrained
-
         try:
             trainer = cascade_trainer()(
                 [c for c, _ in pairs], [m for _, m in pairs], negatives, **self.cascade_params

@@ -650,7 +650,7 @@ def test_a_cascade_without_a_stage_does_not_stop_the_learning(tmp_path, frames):
 
 
 def test_the_windows_are_grouped_as_opencv_groups_them():
-    from curiosa.detectors._haar import group_rectangles_kernel
+    from curiosa.detectors.cascade import group_rectangles
 
     rng = np.random.default_rng(5)
     for t in range(400):
@@ -666,6 +666,6 @@ def test_the_windows_are_grouped_as_opencv_groups_them():
         threshold = int(rng.integers(0, 6))
         want, want_w = cv2.groupRectangles([tuple(int(v) for v in b) for b in r], threshold,
                                            0.2)
-        got, got_w = group_rectangles_kernel(r, threshold, 0.2)
+        got, got_w = group_rectangles(r, threshold, 0.2)
         assert np.array_equal(np.asarray(want).reshape(-1, 4), got), t
         assert np.array_equal(np.asarray(want_w).ravel(), got_w), t

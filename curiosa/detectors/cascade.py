@@ -49,6 +49,7 @@ from . import _haar
 __all__ = [
     "CascadeTrainer",
     "NoStageTrained",
+    "group_rectangles",
     "Stump",
     "augment_positives",
     "boost_stumps",
@@ -60,6 +61,31 @@ __all__ = [
 ]
 
 integral_image = _haar.integral_image
+
+
+def group_rectangles(rects, group_threshold: int, eps: float = 0.2
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """``cv2.groupRectangles(rects, group_threshold, eps)``'s rectangles and weights, in
+    its order, without comparing every pair of rectangles
+    (:func:`curiosa.detectors._haar.group_rectangles_kernel`): a weak cascade passes
+    thousands of windows, and OpenCV's grouping then took 0.6 s for 16,000 of them
+    against 24 ms.
+
+    Parameters
+    ----------
+    rects : (n, 4) int array-like
+        ``x, y, w, h`` windows (``detectMultiScale`` with ``minNeighbors=0``).
+    group_threshold : int
+        A class needs more than this many windows; 0 or less: ``rects`` unchanged, each
+        of weight 1.
+    eps : float, default 0.2
+
+    Returns
+    -------
+    (m, 4) int64 array, (m,) int64 array
+    """
+    r = np.ascontiguousarray(np.asarray(rects, np.int64).reshape(-1, 4))
+    return _haar.group_rectangles_kernel(r, int(group_threshold), float(eps))
 
 
 class NoStageTrained(ParameterError):

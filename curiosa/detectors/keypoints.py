@@ -2090,13 +2090,14 @@ class KeypointDetector:
         if not descs:
             self._index = False
             return
-        self._idx_data = np.ascontiguousarray(np.vstack(descs))  # flann keeps a pointer
+        data = np.ascontiguousarray(np.vstack(descs))
         if self._index_kind() == "ivf":
-            self._build_ivf(descs)
-            # the inverted file holds its own (sorted) copy, and the templates theirs: a
-            # third one was 256 MB for 330 SIFT objects at the end of `bench loop`
+            # the inverted file keeps its own (sorted) copy, and the templates theirs: the
+            # stacked input is let go (a third copy of every descriptor)
             self._idx_data = None
+            self._build_ivf(descs, data)
         else:
+            self._idx_data = data  # flann keeps a pointer
             if self.method != "orb":
                 params = {"algorithm": 1, "trees": 4}  # randomised kd-trees
             else:
@@ -2117,8 +2118,9 @@ class KeypointDetector:
         self._idx_pts = np.concatenate(pts).astype(np.float32)
         self._idx_known = np.isfinite(self._idx_pts[:, 2:]).all(axis=1)
 
-    def _build_ivf(self, descs: list[np.ndarray]) -> None:
-        """The IVF index of the templates' descriptors (``descs``, in ``_tlist`` order).
+    def _build_ivf(self, descs: list[np.ndarray], data: np.ndarray) -> None:
+        """The IVF index of the templates' descriptors (``descs``, in ``_tlist`` order,
+        stacked in ``data``).
 
         Training its lists (k-means) is what building costs, and the learning loop adds
         or replaces an object every few frames: with 209 objects ("lite", the composites'
@@ -2129,7 +2131,7 @@ class KeypointDetector:
         template's rows are assigned.
         """
         ivf = _BinaryIVFIndex if self.method == "orb" else _IVFIndex
-        n, prev = len(self._idx_data), self._ivf_last
+        n, prev = len(data), self._ivf_last
         if prev is not None and prev.n_trained_ / IVF_RETRAIN_GROWTH <= n <= (
                 IVF_RETRAIN_GROWTH * prev.n_trained_):
             parts: list[np.ndarray | None] = []
@@ -2141,10 +2143,10 @@ class KeypointDetector:
                 fresh = iter(np.split(prev.nearest_lists(np.vstack(new)),
                                       np.cumsum([len(d) for d in new])[:-1]))
                 parts = [next(fresh) if a is None else a for a in parts]
-            self._index = ivf(self._idx_data, probes=self.probes, like=prev,
+            self._index = ivf(data, probes=self.probes, like=prev,
                               assign=np.concatenate(parts))
         else:
-            self._index = ivf(self._idx_data, probes=self.probes)
+            self._index = ivf(data, probes=self.probes)
         ends = np.cumsum([len(d) for d in descs])
         self._ivf_lists = {key: (d, self._index.assign_[e - len(d) : e])
                            for key, d, e in zip(self._tlist, descs, ends.tolist(), strict=True)}
