@@ -327,7 +327,7 @@ class Memory:
                 with self._tx() as con:
                     MIGRATIONS[version](con)
                     con.execute(f"PRAGMA user_version={version + 1}")
-            except ValueError as exc:  # rolled back: the file stays as it was
+            except (ValueError, sqlite3.Error) as exc:  # rolled back: the file stays as it was
                 raise MemoryFileError(
                     f"{self.path}: cannot bring schema version {version} to {version + 1}: "
                     f"{exc}") from None
