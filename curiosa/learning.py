@@ -46,6 +46,7 @@ from .errors import ParameterError
 from .extraction import PERCEPTION_SIDE
 from .grouping import chroma_distance, describe_crop, group_links
 from .memory import Memory
+from .parallel import BackgroundJobs
 
 __all__ = ["CascadeDetection", "LOOP_CASCADE_PARAMS", "ObjectLearner", "StepResult",
            "CASCADE_COLOUR_SHARE", "CASCADE_MAX_COLOUR", "CASCADE_STAGES",
@@ -82,6 +83,29 @@ def cascade_trainer():
     from .detectors.cascade import train_cascade
 
     return train_cascade
+
+
+def train_cascade_job(crops: list[np.ndarray], masks: list, negatives: list[np.ndarray],
+                      params: dict) -> tuple[str, dict] | None:
+    """Train one cascade (:func:`cascade_trainer`) and return its OpenCV XML and its
+    training figures, or None when no stage could be trained (out of time, or of
+    negatives). Module-level, so that dask workers can run it (``cascade_workers``)."""
+    try:
+        trainer = cascade_trainer()(crops, masks, negatives, **params)
+    except NoStageTrained:
+        return None
+    return trainer.to_xml_string(), {
+        "stages": len(trainer.stages_), "weak": sum(len(st) for st, _ in trainer.stages_),
+        "training_s": round(trainer.training_time_, 1),
+        "negative_images": trainer.n_negative_images_}
+
+
+def _train_cascade_counted(crops: list[np.ndarray], masks: list,
+                           negatives: list[np.ndarray], params: dict
+                           ) -> tuple[str, dict, int] | None:
+    """:func:`train_cascade_job` with the number of positives it learned from."""
+    result = train_cascade_job(crops, masks, negatives, params)
+    return None if result is None else (*result, len(crops))
 
 
 #: Kind under which a group's cascade is stored in the memory.
@@ -736,6 +760,19 @@ class ObjectLearner:
         :data:`CASCADE_FRAMES`; at least :data:`CASCADE_OTHER_FRAMES`): a group's own
         frames older than these are no longer among them. They are not stored in the
         memory, so a reopened memory's cascades start without them.
+    cascade_workers : int, default 0
+        With ``cascade``: 0 trains each due cascade inside the step that made it due, so
+        the frame waits for it (up to a minute) and a run is repeatable. N >= 1 trains
+        them off the loop, "offline" as the thesis did (§3.5.2.2), on a local dask
+        cluster of N worker processes (:class:`curiosa.parallel.BackgroundJobs`): the
+        step only queues the set, a free worker takes the queued set with the most
+        fragments, and a finished cascade is stored in the first step after it (or by
+        :meth:`finish`). Which frame a cascade starts to run at then depends on the
+        machine. Sets whose cascade was queued or training when the process stopped
+        are queued again when the memory is reopened.
+    cascade_scheduler : str or None
+        With ``cascade_workers``: the address of a dask scheduler to train on instead of
+        a local cluster (``tcp://host:8786``).
     threads : int, default 2
         Threads of the keypoint matching.
     perception_side : int or None, default 320
@@ -766,6 +803,18 @@ class ObjectLearner:
     links_ : dict of int to set of int
         The groups linked to each group, both ways (found with ``cascade=True`` and
         ``cascade_link=True``, read back from the memory either way).
+    cascades_waiting_ : list of frozenset of int
+        With ``cascade_workers``: the sets of groups whose cascade is queued, not yet
+        training.
+    cascades_training_ : list of frozenset of int
+        With ``cascade_workers``: the sets whose cascade is training (or trained and not
+        yet stored).
+
+    Notes
+    -----
+    With ``cascade_workers``, call :meth:`finish` (or use the learner as a context
+    manager) at the end: it stores the cascades still training and shuts the workers
+    down.
     """
 
     def __init__(self, memory: Memory, min_members: int = 5, method: str = "sift",
@@ -780,6 +829,7 @@ class ObjectLearner:
                  cascade_size_range: tuple[float, float] | None = CASCADE_SIZE_RANGE,
                  cascade_object_box: bool = True,
                  keypoints_first: bool = True, cascade_frames: int = CASCADE_FRAMES,
+                 cascade_workers: int = 0, cascade_scheduler: str | None = None,
                  threads: int = 2, perception_side: int | None = PERCEPTION_SIDE) -> None:
         if min_members < 1:
             raise ParameterError(f"min_members must be >= 1, got {min_members!r}")
@@ -807,6 +857,13 @@ class ObjectLearner:
         self.keypoints_first = bool(keypoints_first)
         self.cascade_params = (check_cascade_params(cascade_params) if self.cascade
                                else {**LOOP_CASCADE_PARAMS, **(cascade_params or {})})
+        self.cascade_workers = check_int(cascade_workers, "cascade_workers", 0)
+        self.cascade_scheduler = cascade_scheduler
+        # off the loop (cascade_workers or a scheduler): the sets queued and in training
+        self._jobs = (BackgroundJobs(max(1, self.cascade_workers), cascade_scheduler)
+                      if self.cascade and (self.cascade_workers or cascade_scheduler)
+                      else None)
+        self._waiting: set[frozenset[int]] = set()
         self.detector = KeypointDetector(method, budget_ms=budget_ms, threads=threads)
         # cascade only: the recent frames its negatives are painted from
         self.frames_ = RecentFrames(
@@ -837,6 +894,8 @@ class ObjectLearner:
                         "cannot be read by OpenCV"
                     ) from None
                 self._set_shape(gid, {gid, *(row["meta"] or {}).get("linked_groups", ())})
+            if self._jobs is not None:  # a stopped run's queue, made again
+                self._waiting = self._sets_without_cascade()
 
     def _load_cascade(self, xml: str | bytes) -> cv2.CascadeClassifier:
         """A stored cascade as this learner runs it (``cascade_stages``)."""
@@ -959,34 +1018,166 @@ class ObjectLearner:
                 h.id, limit=CASCADE_GROUP_FRAGMENTS)],
             max_distance=grouper.t_chroma)
 
-    def _train_cascade(self, linked: set[int]) -> bool:
-        """Train the one cascade of a set of groups, store it under the set's
-        :meth:`cascade_owner` and drop the cascades stored for its other groups (each
-        group had its own until session 21, or belonged to a set since joined)."""
+    def _cascade_job(self, linked: set[int]) -> tuple | None:
+        """The arguments of :func:`train_cascade_job` for a set of groups' one cascade,
+        or None when there is nothing to tell the object from yet (no negatives)."""
         group_id = self.cascade_owner(linked)
         negatives = self._cascade_negatives(group_id, linked)
-        if not negatives:  # nothing to tell the object from yet: try at the next training
-            return False
+        if not negatives:  # try at the next training
+            return None
         pairs = [p for h in [group_id, *sorted(linked - {group_id})]
                  for p in self.memory.fragment_images(h)]
-        try:
-            trainer = cascade_trainer()(
-                [c for c, _ in pairs], [m for _, m in pairs], negatives, **self.cascade_params
-            )
-        except NoStageTrained:  # out of time, or of negatives: again at the next training
+        return [c for c, _ in pairs], [m for _, m in pairs], negatives, self.cascade_params
+
+    def _train_cascade(self, linked: set[int]) -> bool:
+        """Train the one cascade of a set of groups in this step and store it
+        (:meth:`_store_cascade`)."""
+        job = self._cascade_job(linked)
+        result = None if job is None else train_cascade_job(*job)
+        if result is None:  # out of time, or of negatives: again at the next training
             return False
-        xml = trainer.to_xml_string()
-        meta = {"kind": "opencv cascade XML", "stages": len(trainer.stages_),
-                "weak": sum(len(st) for st, _ in trainer.stages_),
-                "training_s": round(trainer.training_time_, 1),
-                "negative_images": trainer.n_negative_images_,
-                "positives": len(pairs), "linked_groups": sorted(linked - {group_id})}
-        self.memory.put_detector(group_id, CASCADE_KIND, xml.encode(), len(pairs), meta)
+        self._store_cascade(linked, *result, n_positives=len(job[0]))
+        return True
+
+    def _store_cascade(self, linked: set[int], xml: str, stats: dict,
+                       n_positives: int) -> None:
+        """Store a set's cascade under its :meth:`cascade_owner` and drop the cascades
+        stored for its other groups (each group had its own until session 21, or
+        belonged to a set since joined); loaded once the step is committed."""
+        group_id = self.cascade_owner(linked)
+        meta = {"kind": "opencv cascade XML", **stats, "positives": n_positives,
+                "linked_groups": sorted(linked - {group_id})}
+        self.memory.put_detector(group_id, CASCADE_KIND, xml.encode(), n_positives, meta)
         for h in linked - {group_id}:
             if self.memory.drop_detector(h, CASCADE_KIND):
                 self._dropped_cascades.add(h)
         self._new_cascades[group_id] = (xml, linked)
-        return True
+
+    def _load_new_cascades(self) -> None:
+        """Run what the committed step stored: its new cascades, without those dropped."""
+        for gid in self._dropped_cascades:
+            self.cascades.pop(gid, None)
+            self.cascade_sides_.pop(gid, None)
+            self.cascade_aspects_.pop(gid, None)
+        for gid, (xml, linked) in self._new_cascades.items():
+            self.cascades[gid] = self._load_cascade(xml)
+            self._set_shape(gid, linked)
+        self._new_cascades, self._dropped_cascades = {}, set()
+
+    # -- cascades trained off the loop (cascade_workers) ---------------------------------
+    @property
+    def cascades_waiting_(self) -> list[frozenset[int]]:
+        return sorted(self._waiting, key=min)
+
+    @property
+    def cascades_training_(self) -> list[frozenset[int]]:
+        return [] if self._jobs is None else sorted(self._jobs.keys(), key=min)
+
+    def _sets_without_cascade(self) -> set[frozenset[int]]:
+        """The sets of groups with a keypoint detector and no stored cascade."""
+        have = set(self.cascades)
+        out = set()
+        for gid in self.trained_at:
+            linked = frozenset(self.cascade_set(gid))
+            if not linked & have:
+                out.add(linked)
+        return out
+
+    def _store_finished(self, done: list | None = None) -> list[frozenset[int]]:
+        """Store the cascades trained off the loop since the last step (or ``done``, some
+        of :meth:`BackgroundJobs.finished`), inside the current step; the keys to release
+        once it is committed."""
+        import warnings
+
+        keys = []
+        for linked, result, error in self._jobs.finished() if done is None else done:
+            keys.append(linked)
+            if error is not None:  # a worker lost: its set is queued again when it grows
+                warnings.warn(f"the cascade of groups {sorted(linked)} failed to train: "
+                              f"{error!r}", RuntimeWarning, stacklevel=3)
+            elif result is not None:
+                xml, stats, n_positives = result
+                self._store_cascade(set(linked), xml, stats, n_positives)
+                now = frozenset(self.cascade_set(min(linked)))
+                if now != linked:  # links found meanwhile: one cascade for the new set
+                    self._waiting.add(now)
+        return keys
+
+    def _send_waiting(self) -> None:
+        """Give free workers the queued sets, those with the most fragments first; a
+        set that overlaps one in training waits for it."""
+        free = self._jobs.slots - len(self._jobs)
+        if free <= 0 or not self._waiting:
+            return
+        grouper = self.memory.grouper
+        current = {frozenset(self.cascade_set(min(w))) for w in self._waiting}
+        busy = set().union(*self._jobs.keys()) if len(self._jobs) else set()
+        order = sorted(current, key=lambda w: (-sum(len(grouper.group(g)) for g in w),
+                                               min(w)))
+        left = set()
+        for linked in order:
+            if free <= 0 or linked & busy:
+                left.add(linked)
+                continue
+            job = self._cascade_job(set(linked))
+            if job is None:  # no negatives yet: queued again when the set grows
+                continue
+            self._jobs.submit(linked, _train_cascade_counted, *job)
+            busy |= linked
+            free -= 1
+        self._waiting = left
+
+    def finish(self, wait: bool = True, progress: bool = False) -> int:
+        """Store the cascades trained off the loop and stop its workers.
+
+        Parameters
+        ----------
+        wait : bool, default True
+            Wait for the cascades in training and train the queued ones; False stores
+            those already trained and drops the rest (queued again when the memory is
+            reopened).
+        progress : bool, default False
+            Show a progress bar while waiting.
+
+        Returns
+        -------
+        int
+            Cascades stored by this call, one memory step each.
+        """
+        if self._jobs is None:
+            return 0
+        from tqdm import tqdm
+
+        n = 0
+        bar = tqdm(desc="cascades", unit="cascade", disable=not progress,
+                   total=len(self._jobs) + len(self._waiting))
+        try:
+            while True:
+                if wait:
+                    self._send_waiting()
+                    bar.total = n + len(self._jobs) + len(self._waiting)
+                    bar.refresh()
+                done = self._jobs.finished(wait=None if wait and len(self._jobs) else 0.0)
+                if not done:
+                    break
+                for item in done:  # each in a step of its own: one transaction each
+                    self._new_cascades, self._dropped_cascades = {}, set()
+                    with self.memory.step(info={"cascade": sorted(item[0])}):
+                        self._store_finished([item])
+                    self._load_new_cascades()
+                    self._jobs.release([item[0]])
+                    n += 1
+                    bar.update(1)
+        finally:
+            bar.close()
+            self._jobs.close()
+        return n
+
+    def __enter__(self) -> ObjectLearner:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.finish(wait=exc[0] is None)
 
     def detect_cascades(self, image: np.ndarray) -> list[CascadeDetection]:
         """Run every learned cascade over a frame (``cv2.CascadeClassifier``, scale step
@@ -1041,13 +1232,16 @@ class ObjectLearner:
                 for observation in seen:
                     self.memory.add_observation("detection", observation, image_id)
                 self._new_cascades, self._dropped_cascades = {}, set()
+                stored = self._store_finished() if self._jobs is not None else []
                 due = self._due(gids)
                 self._look_at_all = False
                 new_models = [self._train_keypoints(gid) for gid in due]
+                sets = set()
                 if self.cascade:  # after every link of this step is known: one per set
                     sets = {frozenset(self.cascade_set(gid)) for gid in due}
-                    for linked in sorted(sets, key=min):
-                        self._train_cascade(set(linked))
+                    if self._jobs is None:
+                        for linked in sorted(sets, key=min):
+                            self._train_cascade(set(linked))
         except BaseException:
             self._look_at_all = True  # the grouper was reloaded from the file
             if held:  # its groups were rolled back with the step
@@ -1058,13 +1252,11 @@ class ObjectLearner:
             self.trained_at[m.label] = len(self.memory.grouper.group(m.label))
             if m.templates:
                 self.detector.add(m)
-        for gid in self._dropped_cascades:
-            self.cascades.pop(gid, None)
-            self.cascade_sides_.pop(gid, None)
-            self.cascade_aspects_.pop(gid, None)
-        for gid, (xml, linked) in self._new_cascades.items():
-            self.cascades[gid] = self._load_cascade(xml)
-            self._set_shape(gid, linked)
+        self._load_new_cascades()
+        if self._jobs is not None:
+            self._jobs.release(stored)
+            self._waiting |= sets
+            self._send_waiting()
         t3 = time.perf_counter()
         return StepResult(image_id, len(frags), gids, dets, [m.label for m in new_models],
                           (t1 - t0) * 1000, (t2 - t1) * 1000, (t3 - t2) * 1000, cdets)

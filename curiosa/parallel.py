@@ -11,7 +11,7 @@ from __future__ import annotations
 import contextlib
 import logging
 import os
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from typing import Any, TypeVar
 
 from .errors import ParameterError
@@ -155,3 +155,100 @@ def parallel_map(
         return results
     finally:
         bar.close()
+
+
+class BackgroundJobs:
+    """Jobs run on dask workers while the caller goes on, collected when they are done.
+
+    The learning loop trains its Viola–Jones cascades this way, "offline" as the thesis
+    did (§3.5.2.2): a training of up to a minute does not hold up the frames.
+
+    Parameters
+    ----------
+    workers : int, default 1
+        Worker processes of a local cluster (one thread each), made at the first
+        :meth:`submit`.
+    scheduler : str or None
+        Address of an existing dask scheduler (``tcp://host:8786``); overrides workers.
+
+    Notes
+    -----
+    A job is keyed by the caller (any hashable); its result (or the exception it
+    raised) is returned by :meth:`finished` until :meth:`release` acknowledges it, so a
+    caller that fails to store a result (a learning step rolled back) gets it again.
+    """
+
+    def __init__(self, workers: int = 1, scheduler: str | None = None) -> None:
+        if scheduler is None and workers < 1:
+            raise ParameterError(f"background workers must be >= 1, got {workers!r}")
+        self.workers = int(workers)
+        self.scheduler = scheduler
+        self._stack: contextlib.ExitStack | None = None
+        self._client: Any = None
+        self._running: dict[Any, Any] = {}  # key -> dask future
+
+    def _ensure_client(self) -> Any:
+        if self._client is None:
+            self._stack = contextlib.ExitStack()
+            self._client = self._stack.enter_context(
+                dask_client(self.workers, self.scheduler))
+        return self._client
+
+    @property
+    def slots(self) -> int:
+        """Jobs the workers run at once (their threads; ``workers`` before the cluster
+        exists)."""
+        if self._client is None:
+            return self.workers if self.scheduler is None else 1
+        return max(1, sum(self._client.nthreads().values()))
+
+    def __len__(self) -> int:
+        """Jobs submitted and not yet released."""
+        return len(self._running)
+
+    def __contains__(self, key: Any) -> bool:
+        return key in self._running
+
+    def keys(self) -> list[Any]:
+        return list(self._running)
+
+    def submit(self, key: Any, fn: Callable[..., R], *args: Any) -> None:
+        """Run ``fn(*args)`` (a module-level function) on a worker, under ``key``."""
+        if key in self._running:
+            raise ParameterError(f"a background job {key!r} is already running")
+        self._running[key] = self._ensure_client().submit(fn, *args, pure=False)
+
+    def finished(self, wait: float | None = 0.0) -> list[tuple[Any, Any, BaseException | None]]:
+        """The jobs that are done, as (key, result, error) in submission order, after
+        waiting up to ``wait`` seconds for at least one (None: until one is done; 0: no
+        wait). They stay listed until :meth:`release`."""
+        if self._running and wait != 0.0:
+            from distributed import wait as dask_wait
+
+            futs = list(self._running.values())
+            try:
+                dask_wait(futs, timeout=wait, return_when="FIRST_COMPLETED")
+            except TimeoutError:
+                pass
+        out = []
+        for key, fut in self._running.items():
+            if fut.done():
+                try:
+                    out.append((key, fut.result(), None))
+                except Exception as exc:  # a worker's failure is the caller's to report
+                    out.append((key, None, exc))
+        return out
+
+    def release(self, keys: Iterable[Any]) -> None:
+        """Forget finished (or unwanted) jobs; a running one is cancelled."""
+        for key in keys:
+            fut = self._running.pop(key, None)
+            if fut is not None:
+                fut.cancel()
+
+    def close(self) -> None:
+        """Cancel what is still running and shut the local cluster down."""
+        self.release(list(self._running))
+        if self._stack is not None:
+            self._stack.close()
+        self._stack = self._client = None

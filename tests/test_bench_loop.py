@@ -43,6 +43,10 @@ def test_bench_loop_runs_the_learning_loop_and_reports(tmp_path):
     # with cascades the learner holds the frames for their negatives, all 20 here
     assert run["samples"][-1]["frames_held"] == 20
     assert run["cascade_params"]["max_training_time"] == 2.0
+    # trained off the loop, on one worker: not waited for at the end
+    assert run["cascade_workers"] == 1 and saved["protocol"]["cascade_workers"] == 1
+    assert all(k in s for s in run["samples"] for k in ("cascades_training", "cascades_queued"))
+    assert "trained off the loop on 1 worker" in (tmp_path / "loop.md").read_text()
     assert "lite" in res["summary"] and "--cascade --cascade-seconds 2" in saved["rerun"]
     md = (tmp_path / "loop.md").read_text()
     assert "| memory file (MB) |" in md and "loop.png" in md

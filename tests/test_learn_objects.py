@@ -113,7 +113,7 @@ def test_cli_images_then_continue(tmp_path, frames):
     # the cascade options reach the learner (nothing new to learn from here)
     p = run("learn-objects", "--images", str(folder), "--memory", str(mem), "--out",
             str(gallery), "--min-members", "3", "-q", "--cascade", "--cascade-size-range",
-            "0", "--no-cascade-object-box", "--cascade-frames", "80")
+            "0", "--no-cascade-object-box", "--cascade-frames", "80", "--cascade-workers", "0")
     assert p.returncode == 0, p.stderr
     assert "(10 already in memory)" in p.stdout
     with Memory(mem) as m:
@@ -184,6 +184,9 @@ def test_cli_errors(tmp_path):
     p = run("learn-objects", "--images", str(tmp_path), "--memory", str(tmp_path / "c.mem"),
             "--cascade", "--cascade-frames", "59")
     assert p.returncode == 2 and "--cascade-frames must be >= 60" in p.stderr
+    p = run("learn-objects", "--images", str(tmp_path), "--memory", str(tmp_path / "c.mem"),
+            "--cascade", "--cascade-workers", "-1")
+    assert p.returncode == 2 and "--cascade-workers must be >= 0" in p.stderr
     p = run("learn-objects", "--images", str(tmp_path), "--memory", str(tmp_path / "c.mem"),
             "--t-chroma", "1.5")
     assert p.returncode == 2 and "t_chroma must be in (0, 1]" in p.stderr
@@ -669,3 +672,101 @@ def test_the_windows_are_grouped_as_opencv_groups_them():
         got, got_w = group_rectangles(r, threshold, 0.2)
         assert np.array_equal(np.asarray(want).reshape(-1, 4), got), t
         assert np.array_equal(np.asarray(want_w).ravel(), got_w), t
+
+
+def test_cascades_trained_off_the_loop_find_a_held_out_view(tmp_path, frames):
+    path = tmp_path / "bg.mem"
+    with Memory(path) as mem:
+        with ObjectLearner(mem, min_members=3, retrain_growth=10, cascade=True,
+                           cascade_params=SMALL_CASCADE, cascade_workers=1) as learner:
+            queued = False
+            for fid, img, _ in frames:
+                res = learner.step(img, fid)
+                if res.trained and not queued:
+                    # the step is over while its set's cascade trains on the worker
+                    queued = True
+                    assert learner.cascades_training_ == [frozenset(res.trained)]
+                    assert not learner.cascades and not mem.detectors("cascade-opencv-xml")
+            steps = mem.n_steps
+        # leaving the block waited for the cascades still training: each stored in a
+        # step of its own
+        g1, g19 = _group_of(mem, "obj01_000"), _group_of(mem, "obj19_000")
+        assert set(learner.cascades) == {g1, g19}
+        assert not learner.cascades_training_ and not learner.cascades_waiting_
+        stored = {d["group_id"]: d["meta"] for d in mem.detectors("cascade-opencv-xml")}
+        assert set(stored) == {g1, g19}
+        for gid in (g1, g19):
+            assert stored[gid]["stages"] >= 1
+            assert 3 <= stored[gid]["positives"] <= len(mem.grouper.group(gid))
+        assert steps <= mem.n_steps <= steps + 2
+    with Memory(path) as mem:  # reopened, the cascades run on frames never shown
+        learner = ObjectLearner(mem, min_members=3, retrain_growth=10, cascade=True,
+                                cascade_params=SMALL_CASCADE, cascade_workers=1)
+        assert set(learner.cascades) == {g1, g19} and not learner.cascades_waiting_
+        for obj, gid in ((1, g1), (19, g19)):
+            s = _plain_view(obj, 60, seed=3)
+            res = learner.step(s.image, f"held_out{obj}")
+            x, y, w, h = s.objects[0].bbox
+            on_object = [c.label for c in res.cascade_detections
+                         if x <= c.center[0] <= x + w and y <= c.center[1] <= y + h]
+            assert on_object == [gid], (obj, res.cascade_detections)
+        assert learner.finish() == 0  # nothing was due
+
+
+def test_a_reopened_memory_queues_the_sets_without_a_cascade(tmp_path, frames):
+    path = tmp_path / "kp.mem"
+    with Memory(path) as mem:  # keypoint detectors only
+        learner = ObjectLearner(mem, min_members=3)
+        for fid, img, _ in frames:
+            learner.step(img, fid)
+        g1, g19 = _group_of(mem, "obj01_000"), _group_of(mem, "obj19_000")
+        steps = mem.n_steps
+    with Memory(path) as mem:
+        learner = ObjectLearner(mem, min_members=3, cascade=True, cascade_params=SMALL_CASCADE,
+                                cascade_workers=1)
+        assert learner.cascades_waiting_ == [frozenset({g1}), frozenset({g19})]
+        assert learner.finish(progress=True) == 2
+        assert set(learner.cascades) == {g1, g19} and mem.n_steps == steps + 2
+    with Memory(path) as mem:
+        assert {d["group_id"] for d in mem.detectors("cascade-opencv-xml")} == {g1, g19}
+        again = ObjectLearner(mem, min_members=3, cascade=True, cascade_workers=1)
+        assert not again.cascades_waiting_ and set(again.cascades) == {g1, g19}
+        # not waited for: what was trained is kept, the rest is queued at the next start
+        assert again.finish(wait=False) == 0
+
+
+def test_a_trained_cascade_survives_a_failed_step(tmp_path, frames, monkeypatch):
+    with Memory(tmp_path / "f.mem") as mem:
+        learner = ObjectLearner(mem, min_members=3, retrain_growth=10, cascade=True,
+                                cascade_params=SMALL_CASCADE, cascade_workers=1)
+        k = 0
+        while not learner.cascades_training_:
+            learner.step(frames[k][1], frames[k][0])
+            k += 1
+        (linked,) = learner.cascades_training_
+        while not learner._jobs.finished(wait=None):  # until it has trained
+            pass
+
+        def fails(*_):
+            raise RuntimeError("disk full")
+
+        monkeypatch.setattr(learner, "_due", fails)
+        with pytest.raises(RuntimeError, match="disk full"):
+            learner.step(frames[k][1], frames[k][0])
+        # rolled back with the step: neither stored nor lost
+        assert not mem.detectors("cascade-opencv-xml") and not learner.cascades
+        assert learner.cascades_training_ == [linked]
+        monkeypatch.undo()
+        learner.step(frames[k][1], frames[k][0])
+        assert set(learner.cascades) == set(linked) and not learner.cascades_training_
+        assert [d["group_id"] for d in mem.detectors("cascade-opencv-xml")] == sorted(linked)
+        learner.finish()
+
+
+def test_background_jobs_errors():
+    from curiosa.parallel import BackgroundJobs
+
+    with pytest.raises(ParameterError, match="background workers must be >= 1"):
+        BackgroundJobs(0)
+    with pytest.raises(ParameterError, match="cascade_workers"):
+        ObjectLearner(None, cascade=True, cascade_workers=-1)

@@ -17,8 +17,9 @@ grouping and learning) and the step's CPU time; every ``sample`` frames, the res
 (``VmRSS``), the groups and the detectors. At the end: the memory file's size and the
 time to reopen it (:class:`curiosa.memory.Memory` and the learner's detectors). With
 ``cascade=True`` the learner also trains a Viola–Jones cascade per set of linked groups,
-each training cut at ``cascade_seconds`` (the loop's default is 90 s, which makes a run
-take hours), and keeps :data:`curiosa.learning.CASCADE_FRAMES` recent frames for their
+each training cut at ``cascade_seconds`` (the loop's default is 90 s), off the loop on
+``cascade_workers`` worker processes (as ``learn-objects``; 0: inside the frames, which
+then wait for them), and keeps :data:`curiosa.learning.CASCADE_FRAMES` recent frames for their
 negatives. Cascades trained that briefly have few stages and pass many windows, so such
 a run's detection costs more per frame than the loop's. Detection quality is not measured
 here: that is ``curiosa bench objects``.
@@ -34,6 +35,7 @@ import os
 import platform
 import tempfile
 import time
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -68,7 +70,8 @@ def _run_one(job: tuple) -> dict:
     from ..memory import Memory
     from ..objects_bench import bench_scenes
 
-    (scene_args, frames, method, cascade, cascade_seconds, sample, folder, progress) = job
+    (scene_args, frames, method, cascade, cascade_seconds, cascade_workers, sample, folder,
+     progress) = job
     folder = Path(folder)
     _, _, _, learn_scenes, _, _ = bench_scenes(*scene_args)
     n_frames = len(learn_scenes) if frames is None else min(int(frames), len(learn_scenes))
@@ -87,7 +90,7 @@ def _run_one(job: tuple) -> dict:
     rss0 = _rss_mb()
     with Memory(path, new_grouper=grouper_for("robot-mbd")) as mem:
         learner = ObjectLearner(mem, method=method, config="robot-mbd", cascade=cascade,
-                                cascade_params=params)
+                                cascade_params=params, cascade_workers=cascade_workers)
         bar = tqdm(range(n_frames), desc=f"loop, {method}", disable=not progress,
                    unit="frame")
         for k in bar:
@@ -101,7 +104,15 @@ def _run_one(job: tuple) -> dict:
                                 "groups": len(mem.grouper),
                                 "detectors": len(learner.detector),
                                 "cascades": len(learner.cascades),
+                                "cascades_training": len(learner.cascades_training_),
+                                "cascades_queued": len(learner.cascades_waiting_),
                                 "frames_held": len(learner.frames_)})
+        # not waited for: what the run trained in its own time (the rest is queued again
+        # when the memory is reopened)
+        t_end = time.perf_counter()
+        stored_at_end = learner.finish(wait=False)
+        finish_s = time.perf_counter() - t_end
+        n_cascades = len(learner.cascades)
         n_groups, n_det = len(mem.grouper), len(learner.detector)
         n_fragments = sum(len(g) for g in mem.grouper.groups_)
     del learner
@@ -135,6 +146,10 @@ def _run_one(job: tuple) -> dict:
         "memory_file_mb": round(size_mb, 1),
         "reopen_s": round(reopen_s, 2),
         "cascade": cascade,
+        "cascade_workers": cascade_workers if cascade else None,
+        "cascades": n_cascades,
+        "cascades_stored_at_end": stored_at_end,
+        "finish_s": round(finish_s, 2),
         "cascade_params": {**LOOP_CASCADE_PARAMS, **(params or {})} if cascade else None,
         "_stage_ms": stage_ms,
     }
@@ -170,6 +185,15 @@ def _plot(path: Path, runs: list[dict]) -> None:
     plt.close(fig)
 
 
+def _cascade_text(p: dict) -> str:
+    if not p["cascade"]:
+        return "; no cascades"
+    how = (f"trained off the loop on {p['cascade_workers']} worker process(es), not "
+           "waited for at the end" if p.get("cascade_workers") else "trained inside the "
+           "frames")
+    return f"; cascades on, each training cut at {p['cascade_seconds']:g} s, {how}"
+
+
 def _markdown(res: dict) -> str:
     p = res["protocol"]
     runs = res["runs"]
@@ -180,8 +204,7 @@ def _markdown(res: dict) -> str:
         "views composited into photographs, 320 x 240, one object after the other), each "
         "through `ObjectLearner.step` with `learn-objects`'s defaults (`robot-mbd`, a "
         "detector per group of 5 fragments, the 33 ms detection budget)"
-        + (f"; cascades on, each training cut at {p['cascade_seconds']:g} s" if p["cascade"]
-           else "; no cascades") + ". Protocol: `curiosa/bench/loop.py` docstring.",
+        + _cascade_text(p) + ". Protocol: `curiosa/bench/loop.py` docstring.",
         "",
         f"- machine: {res['machine']}; total {res['seconds']} s.",
         "",
@@ -200,6 +223,10 @@ def _markdown(res: dict) -> str:
                   f"{r['cpu_ms_p95']}")
     row("groups / fragments / detectors at the end",
         lambda r: f"{r['groups']} / {r['fragments']} / {r['detectors']}")
+    if p["cascade"]:
+        row("cascades at the end / still training or queued",
+            lambda r: f"{r['cascades']} / {r['samples'][-1]['cascades_training']} + "
+                      f"{r['samples'][-1]['cascades_queued']}")
     row("RSS growth over the run (MB)", lambda r: r["rss_growth_mb"])
     row("memory file (MB)", lambda r: r["memory_file_mb"])
     row("reopen the memory and its detectors (s)", lambda r: r["reopen_s"])
@@ -215,7 +242,8 @@ def _markdown(res: dict) -> str:
 
 def run_loop_bench(coil, backgrounds, seed: int = 0, frames: int | None = None,
                    methods=METHODS, cascade: bool = False, cascade_seconds: float = 5.0,
-                   sample: int = 50, out="bench/results", progress: bool = True,
+                   cascade_workers: int = 1, sample: int = 50, out="bench/results",
+                   progress: bool = True,
                    n_objects: int = 20, learn_views: int = LEARN_VIEWS) -> dict:
     """Run the loop benchmark (module docstring); write ``loop.md``, ``loop.json`` and
     ``loop.png`` to ``out`` and return the results.
@@ -234,6 +262,11 @@ def run_loop_bench(coil, backgrounds, seed: int = 0, frames: int | None = None,
         The learners' keypoint methods, one run each.
     cascade : bool, default False
         Also train the loop's cascades, each for at most ``cascade_seconds``.
+    cascade_workers : int, default 1
+        With ``cascade``: worker processes training the cascades off the loop
+        (:class:`curiosa.learning.ObjectLearner`'s ``cascade_workers``, as
+        ``learn-objects``); 0 trains them inside the frames. The cascades still training
+        at the end are not waited for.
     sample : int, default 50
         Frames between two samples of the resident set.
     n_objects, learn_views : int, default 20 and 108
@@ -248,6 +281,8 @@ def run_loop_bench(coil, backgrounds, seed: int = 0, frames: int | None = None,
         raise ParameterError(f"frames must be >= 1, got {frames!r}")
     if sample < 1:
         raise ParameterError(f"sample must be >= 1, got {sample!r}")
+    if cascade_workers < 0:
+        raise ParameterError(f"cascade_workers must be >= 0, got {cascade_workers!r}")
     if cascade and not cascade_seconds > 0:
         raise ParameterError(f"cascade_seconds must be > 0, got {cascade_seconds!r}")
     t0 = time.perf_counter()
@@ -255,18 +290,15 @@ def run_loop_bench(coil, backgrounds, seed: int = 0, frames: int | None = None,
     coil_learn_angles(learn_views)  # a wrong count is refused here, not in the child
     runs = []
     # each method in a fresh process: its resident set is its own, not what the run
-    # before it left to the allocator
+    # before it left to the allocator. Not a multiprocessing.Pool: its daemonic workers
+    # may not start the cascades' dask workers.
     ctx = multiprocessing.get_context("spawn")
     with tempfile.TemporaryDirectory(prefix="curiosa-loop-") as tmp:
         for m in methods:
-            pool = ctx.Pool(1)
-            try:
-                runs.append(pool.apply(_run_one, ((scene_args, frames, m, cascade,
-                                                   cascade_seconds, sample, tmp,
-                                                   progress),)))
-            finally:  # a child left to finish cleans up its own locks (tqdm's)
-                pool.close()
-                pool.join()
+            with ProcessPoolExecutor(1, mp_context=ctx) as pool:
+                runs.append(pool.submit(_run_one, (scene_args, frames, m, cascade,
+                                                   cascade_seconds, cascade_workers,
+                                                   sample, tmp, progress)).result())
     n = runs[0]["frames"]
     rerun = ["curiosa bench loop"]
     if seed:
@@ -277,12 +309,15 @@ def run_loop_bench(coil, backgrounds, seed: int = 0, frames: int | None = None,
         rerun += [f"--method {m}" for m in methods]
     if cascade:
         rerun.append(f"--cascade --cascade-seconds {cascade_seconds:g}")
+        if cascade_workers != 1:
+            rerun.append(f"--cascade-workers {cascade_workers}")
     import cv2
 
     res = {
         "protocol": {"seed": seed, "frames": n, "methods": list(methods), "cascade": cascade,
                      "objects": n_objects, "frames_per_object": learn_views,
                      "cascade_seconds": cascade_seconds if cascade else None,
+                     "cascade_workers": cascade_workers if cascade else None,
                      "config": "robot-mbd", "sample": sample},
         "runs": runs,
         "machine": {"cpus": os.cpu_count(), "python": platform.python_version(),

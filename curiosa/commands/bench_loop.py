@@ -22,7 +22,10 @@ def bench_loop_command(
         help="Also train the loop's cascades, each cut at --cascade-seconds.")] = False,
     cascade_seconds: Annotated[float, typer.Option(
         help="--cascade: the longest a cascade's training may take (the loop's default "
-        "is 90 s; a run with it takes hours).")] = 5.0,
+        "is 90 s).")] = 5.0,
+    cascade_workers: Annotated[int, typer.Option(
+        help="--cascade: worker processes training the cascades off the loop (as "
+        "learn-objects); 0 trains them inside the frames, which then wait.")] = 1,
     out: Annotated[Path, typer.Option("--out", "-o", help="Folder for loop.md, loop.json, "
                                       "loop.png.")] = Path("bench/results"),
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
@@ -34,7 +37,8 @@ def bench_loop_command(
 
     res = run_loop_bench(coil, backgrounds, seed=seed, frames=frames,
                          methods=tuple(method) if method else METHODS, cascade=cascade,
-                         cascade_seconds=cascade_seconds, out=out, progress=not quiet)
+                         cascade_seconds=cascade_seconds, cascade_workers=cascade_workers,
+                         out=out, progress=not quiet)
     typer.echo(res["summary"])
     typer.echo(f"wrote {out / 'loop.md'}, {out / 'loop.json'}, {out / 'loop.png'}")
 

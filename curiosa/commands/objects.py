@@ -135,6 +135,14 @@ def learn_objects_command(
     cascade_frames: Annotated[int, typer.Option(
         help="--cascade: the recent frames held in RAM for the cascades' negatives (at "
         "least 60; 300 hold 70 MB of 320x240 frames, 280 MB of 640x480 ones).")] = 300,
+    cascade_workers: Annotated[int, typer.Option(
+        help="--cascade: train the cascades off the loop, on this many worker processes "
+        "(a local dask cluster), while the frames go on; a finished cascade runs from "
+        "the next frame, and those still training at the end are waited for. 0: train "
+        "each inside the frame that made it due (the frame waits).")] = 1,
+    cascade_scheduler: Annotated[str | None, typer.Option(
+        help="--cascade: train the cascades on this dask scheduler "
+        "(tcp://host:8786) instead of a local cluster.")] = None,
     perception_side: Annotated[int, typer.Option(
         help="Extract and group on the frame shrunk to this long side (the thesis's "
         "320x240); the detectors learn from and search the full frame. 0: everything at "
@@ -182,6 +190,8 @@ def learn_objects_command(
     size_range = _size_range(cascade_size_range)
     from ..learning import CASCADE_OTHER_FRAMES
 
+    if cascade_workers < 0:
+        raise ParameterError(f"--cascade-workers must be >= 0, got {cascade_workers}")
     if cascade_frames < CASCADE_OTHER_FRAMES:
         raise ParameterError(
             f"--cascade-frames must be >= {CASCADE_OTHER_FRAMES}, got {cascade_frames}")
@@ -202,7 +212,8 @@ def learn_objects_command(
                cascade_stages=cascade_stages or None, perception_side=perception_side or None,
                cascade_link=cascade_link, cascade_colour_share=cascade_colour_share or None,
                cascade_size_range=size_range, cascade_object_box=cascade_object_box,
-               cascade_frames=cascade_frames)
+               cascade_frames=cascade_frames, cascade_workers=cascade_workers,
+               cascade_scheduler=cascade_scheduler)
     finally:
         mem.close()
 
@@ -250,7 +261,8 @@ def _learn(mem, memory, images, video, camera, out, min_members, method, p, conf
            perception_side: int | None, cascade_link: bool,
            cascade_colour_share: float | None,
            cascade_size_range: tuple[float, float] | None,
-           cascade_object_box: bool, cascade_frames: int) -> None:
+           cascade_object_box: bool, cascade_frames: int, cascade_workers: int,
+           cascade_scheduler: str | None) -> None:
     # no defaults here: the command's options are the one place that sets them
     import cv2
     from tqdm import tqdm
@@ -292,8 +304,11 @@ def _learn(mem, memory, images, video, camera, out, min_members, method, p, conf
                             cascade_colour_share=cascade_colour_share,
                             cascade_size_range=cascade_size_range,
                             cascade_object_box=cascade_object_box,
-                            cascade_frames=cascade_frames, perception_side=perception_side)
+                            cascade_frames=cascade_frames, perception_side=perception_side,
+                            cascade_workers=cascade_workers,
+                            cascade_scheduler=cascade_scheduler)
     done = skipped = n_det = 0
+    interrupted = False
     bar = tqdm(total=total, desc="learning", unit="frame", disable=quiet)
     try:
         for fid, source, img in frames:
@@ -304,14 +319,28 @@ def _learn(mem, memory, images, video, camera, out, min_members, method, p, conf
             res = learner.step(img, fid, source)
             done += 1
             n_det += len(res.detections) + len(res.cascade_detections)
-            bar.set_postfix(groups=len(mem.grouper), detectors=len(learner.detector),
-                            cascades=len(learner.cascades), seen=n_det)
+            shown = {"groups": len(mem.grouper), "detectors": len(learner.detector)}
+            if cascade:
+                shown["cascades"] = len(learner.cascades)
+                if cascade_workers or cascade_scheduler:
+                    shown["training"] = len(learner.cascades_training_)
+                    shown["queued"] = len(learner.cascades_waiting_)
+            bar.set_postfix(**shown, seen=n_det)
             if max_frames is not None and done >= max_frames:
                 break
     except KeyboardInterrupt:
+        interrupted = True
         typer.echo("interrupted: the frames learned so far are kept")
     finally:
         bar.close()
+    try:  # the cascades still training (nothing without --cascade-workers)
+        stored = learner.finish(wait=not interrupted, progress=not quiet)
+    except KeyboardInterrupt:
+        stored = learner.finish(wait=False)
+        typer.echo("interrupted: the cascades not yet trained are queued again at the "
+                   "next run")
+    if stored:
+        typer.echo(f"{stored} cascade(s) trained off the loop stored at the end")
     page = write_gallery(mem, out_dir, min_members=min(2, min_members))
     typer.echo(
         f"{done} new frame(s) ({skipped} already in memory), {len(mem.grouper)} group(s), "
