@@ -157,6 +157,10 @@ def parallel_map(
         bar.close()
 
 
+def _apply(fn: Callable[..., R], args: tuple) -> R:
+    return fn(*args)
+
+
 class BackgroundJobs:
     """Jobs run on dask workers while the caller goes on, collected when they are done.
 
@@ -213,10 +217,14 @@ class BackgroundJobs:
         return list(self._running)
 
     def submit(self, key: Any, fn: Callable[..., R], *args: Any) -> None:
-        """Run ``fn(*args)`` (a module-level function) on a worker, under ``key``."""
+        """Run ``fn(*args)`` (a module-level function) on a worker, under ``key``. The
+        arguments travel as one scattered object, not inside the task graph (a
+        cascade's tens of MB of frames)."""
         if key in self._running:
             raise ParameterError(f"a background job {key!r} is already running")
-        self._running[key] = self._ensure_client().submit(fn, *args, pure=False)
+        client = self._ensure_client()
+        packed = client.scatter([args], hash=False)[0]  # in a list: scattered whole
+        self._running[key] = (client.submit(_apply, fn, packed, pure=False), packed)
 
     def finished(self, wait: float | None = 0.0) -> list[tuple[Any, Any, BaseException | None]]:
         """The jobs that are done, as (key, result, error) in submission order, after
@@ -225,13 +233,13 @@ class BackgroundJobs:
         if self._running and wait != 0.0:
             from distributed import wait as dask_wait
 
-            futs = list(self._running.values())
+            futs = [fut for fut, _ in self._running.values()]
             try:
                 dask_wait(futs, timeout=wait, return_when="FIRST_COMPLETED")
             except TimeoutError:
                 pass
         out = []
-        for key, fut in self._running.items():
+        for key, (fut, _) in self._running.items():
             if fut.done():
                 try:
                     out.append((key, fut.result(), None))
@@ -242,9 +250,10 @@ class BackgroundJobs:
     def release(self, keys: Iterable[Any]) -> None:
         """Forget finished (or unwanted) jobs; a running one is cancelled."""
         for key in keys:
-            fut = self._running.pop(key, None)
-            if fut is not None:
-                fut.cancel()
+            job = self._running.pop(key, None)
+            if job is not None:
+                job[0].cancel()
+                job[1].release()
 
     def close(self) -> None:
         """Cancel what is still running and shut the local cluster down."""

@@ -667,11 +667,27 @@ def test_the_windows_are_grouped_as_opencv_groups_them():
                          side if rng.random() < 0.7 else int(side * 1.3)))
         r = np.array(rows, np.int64).reshape(-1, 4)
         threshold = int(rng.integers(0, 6))
+        eps = 0.2 if t % 3 else float(rng.choice([0.05, 0.1, 0.5, 1.0]))
         want, want_w = cv2.groupRectangles([tuple(int(v) for v in b) for b in r], threshold,
-                                           0.2)
-        got, got_w = group_rectangles(r, threshold, 0.2)
+                                           eps)
+        got, got_w = group_rectangles(r, threshold, eps)
         assert np.array_equal(np.asarray(want).reshape(-1, 4), got), t
         assert np.array_equal(np.asarray(want_w).ravel(), got_w), t
+    # a weak cascade's windows: a grid over the frame at every scale, some left out
+    rows = []
+    side = 24.0
+    while side < 120:
+        w = int(round(side))
+        step = max(1, round(2 * side / 24))
+        rows += [(x, y, w, w + (x % 3)) for y in range(0, 240 - w, step)
+                 for x in range(0, 320 - w, step) if rng.random() < 0.25]
+        side *= 1.1
+    r = np.array(rows, np.int64)
+    assert len(r) > 3000
+    want, want_w = cv2.groupRectangles([tuple(int(v) for v in b) for b in r], 3, 0.2)
+    got, got_w = group_rectangles(r, 3, 0.2)
+    assert np.array_equal(np.asarray(want).reshape(-1, 4), got)
+    assert np.array_equal(np.asarray(want_w).ravel(), got_w)
 
 
 def test_cascades_trained_off_the_loop_find_a_held_out_view(tmp_path, frames):

@@ -519,33 +519,86 @@ def _find(parent, i):
 
 
 @numba.njit(cache=True, nogil=True)
+def _similar(r, i, j, eps):
+    """OpenCV's ``SimilarRects``: every side within ``eps`` of the smaller sizes."""
+    delta = eps * (min(r[i, 2], r[j, 2]) + min(r[i, 3], r[j, 3])) * 0.5
+    return (abs(r[i, 0] - r[j, 0]) <= delta and abs(r[i, 1] - r[j, 1]) <= delta
+            and abs(r[i, 0] + r[i, 2] - r[j, 0] - r[j, 2]) <= delta
+            and abs(r[i, 1] + r[i, 3] - r[j, 1] - r[j, 3]) <= delta)
+
+
+@numba.njit(cache=True, nogil=True)
 def group_rectangles_kernel(r, group_threshold, eps):
     """``cv2.groupRectangles(r, group_threshold, eps)`` (OpenCV's objdetect: partition by
     ``SimilarRects``, the mean rectangle of each class of more than ``group_threshold``,
-    classes inside a stronger one dropped), with the similar pairs found along the
-    rectangles sorted by x instead of among all pairs: two similar rectangles are no
-    farther apart in x than ``eps (w + h) / 2`` of either. ``r``: (n, 4) int64 x, y, w,
-    h. Returns (m, 4) int64 rectangles and (m,) int64 weights, in OpenCV's order."""
+    classes inside a stronger one dropped), with the similar pairs looked for in a grid
+    instead of among all pairs. ``r``: (n, 4) int64 x, y, w, h. Returns (m, 4) int64
+    rectangles and (m,) int64 weights, in OpenCV's order.
+
+    Two similar rectangles are no farther apart in x or y than the reach
+    ``eps (w + h) / 2`` of either, and their sizes ``w + h`` differ by at most the factor
+    ``1 + 2 eps``. So the rectangles are binned by size (``w + h`` in bins of that
+    ratio), each bin into square cells as wide as its largest reach, and a rectangle is
+    compared only with those of the neighbouring cells of its own and the next bins. A weak
+    cascade's tens of thousands of windows cover the frame at every scale; the sweep
+    along x used until session 26 compared each with every window of its column."""
     n = r.shape[0]
     if group_threshold <= 0 or n == 0:
         return r.copy(), np.ones(n, np.int64)
     parent = np.arange(n)
-    order = np.argsort(r[:, 0], kind="mergesort")
-    for a in range(n):
-        i = order[a]
-        xi, yi, wi, hi = r[i, 0], r[i, 1], r[i, 2], r[i, 3]
-        reach = eps * (wi + hi) * 0.5
-        for b in range(a + 1, n):
-            j = order[b]
-            if r[j, 0] - xi > reach:
-                break
-            delta = eps * (min(wi, r[j, 2]) + min(hi, r[j, 3])) * 0.5
-            if (abs(xi - r[j, 0]) <= delta and abs(yi - r[j, 1]) <= delta
-                    and abs(xi + wi - r[j, 0] - r[j, 2]) <= delta
-                    and abs(yi + hi - r[j, 1] - r[j, 3]) <= delta):
-                ri, rj = _find(parent, i), _find(parent, j)
-                if ri != rj:
-                    parent[max(ri, rj)] = min(ri, rj)
+    x0 = r[:, 0].min()
+    y0 = r[:, 1].min()
+    # size bins of ratio 1 + 2 eps: a similar rectangle is in the same bin or the next
+    q = np.log(1.0 + 2.0 * max(eps, 1e-3))
+    level = np.empty(n, np.int64)
+    for i in range(n):
+        level[i] = np.int64(np.floor(np.log(max(1, r[i, 2] + r[i, 3])) / q))
+    l0 = level.min()
+    n_levels = level.max() - l0 + 1
+    cell = np.ones(n_levels, np.int64)
+    for i in range(n):
+        c = np.int64(np.ceil(eps * (r[i, 2] + r[i, 3]) * 0.5))
+        if c > cell[level[i] - l0]:
+            cell[level[i] - l0] = c
+    gw = np.empty(n_levels, np.int64)
+    gh = np.empty(n_levels, np.int64)
+    base = np.zeros(n_levels + 1, np.int64)
+    xs = r[:, 0].max() - x0
+    ys = r[:, 1].max() - y0
+    for lv in range(n_levels):
+        while (xs // cell[lv] + 1) * (ys // cell[lv] + 1) > 4 * n + 64:
+            cell[lv] *= 2  # wider cells stay correct; fewer keep the grid small
+        gw[lv] = xs // cell[lv] + 1
+        gh[lv] = ys // cell[lv] + 1
+        base[lv + 1] = base[lv] + gw[lv] * gh[lv]
+    key = np.empty(n, np.int64)
+    for i in range(n):
+        lv = level[i] - l0
+        key[i] = base[lv] + ((r[i, 0] - x0) // cell[lv]) * gh[lv] + (r[i, 1] - y0) // cell[lv]
+    start = np.zeros(base[n_levels] + 1, np.int64)  # counting sort by cell
+    for i in range(n):
+        start[key[i] + 1] += 1
+    for k in range(base[n_levels]):
+        start[k + 1] += start[k]
+    fill = start.copy()
+    members = np.empty(n, np.int64)
+    for i in range(n):
+        members[fill[key[i]]] = i
+        fill[key[i]] += 1
+    for i in range(n):
+        li = level[i] - l0
+        for lv in range(max(0, li - 1), min(n_levels, li + 2)):
+            cx = (r[i, 0] - x0) // cell[lv]
+            cy = (r[i, 1] - y0) // cell[lv]
+            for gx in range(max(0, cx - 1), min(gw[lv], cx + 2)):
+                for gy in range(max(0, cy - 1), min(gh[lv], cy + 2)):
+                    k = base[lv] + gx * gh[lv] + gy
+                    for a in range(start[k], start[k + 1]):
+                        j = members[a]
+                        if j > i and _similar(r, i, j, eps):
+                            ri, rj = _find(parent, i), _find(parent, j)
+                            if ri != rj:
+                                parent[max(ri, rj)] = min(ri, rj)
     # classes numbered in the order of their first rectangle, as cv::partition does
     label = np.full(n, -1, np.int64)
     cls = np.empty(n, np.int64)

@@ -69,7 +69,9 @@ def group_rectangles(rects, group_threshold: int, eps: float = 0.2
     its order, without comparing every pair of rectangles
     (:func:`curiosa.detectors._haar.group_rectangles_kernel`): a weak cascade passes
     thousands of windows, and OpenCV's grouping then took 0.6 s for 16,000 of them
-    against 24 ms.
+    against 24 ms. Of a grid of 26,000 windows over a 320 x 240 frame at every scale
+    (scratch timing, session 26) it takes 39 ms, against 108 ms for session 25's sweep
+    along x; of 86,000, 161 against 970 ms.
 
     Parameters
     ----------
