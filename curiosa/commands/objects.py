@@ -333,6 +333,10 @@ def _learn(mem, memory, images, video, camera, out, min_members, method, p, conf
         typer.echo("interrupted: the frames learned so far are kept")
     finally:
         bar.close()
+    pending = len(learner.cascades_training_) + len(learner.cascades_waiting_)
+    if pending and not interrupted:
+        typer.echo(f"waiting for {pending} cascade(s) to train (Ctrl-C stops waiting; "
+                   "they are queued again at the next run)")
     try:  # the cascades still training (nothing without --cascade-workers)
         stored = learner.finish(wait=not interrupted, progress=not quiet)
     except KeyboardInterrupt:
