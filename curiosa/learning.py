@@ -676,9 +676,8 @@ class ObjectLearner:
         Keypoint type.
     retrain_growth : float, default 1.5
         Retrain a group's detector when it has grown by this factor since.
-    max_templates : int, default 27
-        Templates per object (fragments chosen evenly along the group;
-        :func:`curiosa.detectors.keypoints.train_object`).
+    max_templates : int, default 18
+        Templates per object (fragments chosen evenly along the group).
     p : float or None, default 0.4
         Attention scale passed to :func:`curiosa.extract_objects`.
     config : str, default "robot-mbd"
@@ -818,7 +817,7 @@ class ObjectLearner:
     """
 
     def __init__(self, memory: Memory, min_members: int = 5, method: str = "sift",
-                 retrain_growth: float = 1.5, max_templates: int = 27, p: float | None = 0.4,
+                 retrain_growth: float = 1.5, max_templates: int = 18, p: float | None = 0.4,
                  config: str = "robot-mbd", budget_ms: float | None = 33.0,
                  cascade: bool = False, cascade_params: dict | None = None,
                  cascade_neighbours: int = 3,

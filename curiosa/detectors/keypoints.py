@@ -941,7 +941,7 @@ def train_object(
     crops: Sequence[np.ndarray],
     masks: Sequence | None = None,
     method: str = "sift",
-    max_templates: int = 27,
+    max_templates: int = 18,
     min_keypoints: int = 8,
     nfeatures: int = 300,
     coarse: bool = False,
@@ -955,14 +955,12 @@ def train_object(
     crops, masks : sequences
         Fragment crops (unmasked bounding boxes) and their bool masks (or None).
     method : {"sift", "orb", "lite"}
-    max_templates : int, default 27
+    max_templates : int, default 18
         At most this many fragments become templates, chosen evenly along the group's
         arrival order (which, for a moving camera or turntable, spreads them over
-        viewpoints). 27 rather than session 25's 18: on the COIL composites (seeds 0 / 1)
-        SIFT then finds 50.6 / 71.1 % of the held-out views at 0.25 / 0.11 % false
-        positives, against 50.0 / 67.8 % at 0.18 / 0.11 %, and 61.1 / 77.8 % against
-        57.2 / 76.7 % with the true cut-outs; 36 or more find no more (docs/objects.md,
-        session 26).
+        viewpoints). 27 found more of the COIL composites' held-out views and fewer of
+        the simulator's, with more false positives on both (session 26,
+        ``bench/results/templates27/``).
     min_keypoints : int
         Fragments with fewer keypoints are not used.
     nfeatures : int
