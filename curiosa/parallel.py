@@ -3,7 +3,8 @@
 A ``LocalCluster`` of single-threaded worker processes by default (``workers`` of them),
 an existing cluster when a scheduler address is given, or plain in-process execution
 with ``workers=0`` (for debugging and tiny inputs). :func:`dask_client` keeps one cluster
-alive across several :func:`parallel_map` calls.
+alive across several :func:`parallel_map` calls. :class:`BackgroundJobs` runs jobs on such
+a cluster while the caller goes on (the learning loop's cascades).
 """
 
 from __future__ import annotations

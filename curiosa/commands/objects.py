@@ -331,6 +331,9 @@ def _learn(mem, memory, images, video, camera, out, min_members, method, p, conf
     except KeyboardInterrupt:
         interrupted = True
         typer.echo("interrupted: the frames learned so far are kept")
+    except BaseException:  # a bad frame: what trained is kept, the workers stopped
+        learner.finish(wait=False)
+        raise
     finally:
         bar.close()
     pending = len(learner.cascades_training_) + len(learner.cascades_waiting_)
