@@ -209,6 +209,16 @@ def _plain_view(obj: int, angle: int, seed: int):
     return compose(bg, np.zeros((240, 320), bool), [(obj, *view(obj, angle))], rng, [110])
 
 
+def _held_out_view_found(learner: ObjectLearner, obj: int, gid: int) -> None:
+    """A view of ``obj`` never shown is found on the object by ``gid``'s cascade alone."""
+    s = _plain_view(obj, 60, seed=3)
+    res = learner.step(s.image, f"held_out{obj}")
+    x, y, w, h = s.objects[0].bbox
+    on_object = [c.label for c in res.cascade_detections
+                 if x <= c.center[0] <= x + w and y <= c.center[1] <= y + h]
+    assert on_object == [gid], (obj, res.cascade_detections)
+
+
 def test_cascades_learned_in_the_loop_find_a_held_out_view(tmp_path, frames):
     path = tmp_path / "c.mem"
     with Memory(path) as mem:
@@ -232,12 +242,7 @@ def test_cascades_learned_in_the_loop_find_a_held_out_view(tmp_path, frames):
         # views never shown. Both small cascades fire on both objects (two boxes of one
         # shape); the place goes to the group whose colours the window matches.
         for obj, gid in ((1, g1), (19, g19)):
-            s = _plain_view(obj, 60, seed=3)
-            res = learner.step(s.image, f"held_out{obj}")
-            x, y, w, h = s.objects[0].bbox
-            on_object = [c.label for c in res.cascade_detections
-                         if x <= c.center[0] <= x + w and y <= c.center[1] <= y + h]
-            assert on_object == [gid], (obj, res.cascade_detections)
+            _held_out_view_found(learner, obj, gid)
             obs = [o["data"] for o in mem.observations("detection")
                    if o["image_id"] == f"held_out{obj}" and o["data"]["detector"] == "cascade"]
             assert any(o["group_id"] == gid for o in obs)
@@ -720,12 +725,7 @@ def test_cascades_trained_off_the_loop_find_a_held_out_view(tmp_path, frames):
                                 cascade_params=SMALL_CASCADE, cascade_workers=1)
         assert set(learner.cascades) == {g1, g19} and not learner.cascades_waiting_
         for obj, gid in ((1, g1), (19, g19)):
-            s = _plain_view(obj, 60, seed=3)
-            res = learner.step(s.image, f"held_out{obj}")
-            x, y, w, h = s.objects[0].bbox
-            on_object = [c.label for c in res.cascade_detections
-                         if x <= c.center[0] <= x + w and y <= c.center[1] <= y + h]
-            assert on_object == [gid], (obj, res.cascade_detections)
+            _held_out_view_found(learner, obj, gid)
         assert learner.finish() == 0  # nothing was due
 
 
