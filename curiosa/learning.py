@@ -17,7 +17,10 @@ For every frame:
    With ``cascade_link=True`` a cascade also learns from the groups linked to its own
    (:func:`curiosa.grouping.link_groups`' rule: the keypoint detectors find each other's
    fragments and the colours are close): one object's views split over several groups,
-   and each set of linked groups has one cascade, under its largest group.
+   and each set of linked groups has one cascade, under its largest group. With
+   ``cascade_workers`` the cascades train off the loop, on dask workers, and each is
+   stored in the first step after its training ends (:meth:`ObjectLearner.finish`
+   stores the last ones).
 
 Steps 2–4 of one frame and the detections of step 1 are one transaction of the
 long-term memory (:meth:`curiosa.memory.Memory.step`).
