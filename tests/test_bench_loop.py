@@ -47,6 +47,8 @@ def test_bench_loop_runs_the_learning_loop_and_reports(tmp_path):
     assert run["cascade_workers"] == 1 and saved["protocol"]["cascade_workers"] == 1
     assert all(k in s for s in run["samples"] for k in ("cascades_training", "cascades_queued"))
     assert "trained off the loop on 1 worker" in (tmp_path / "loop.md").read_text()
+    lag = run["cascade_lag_frames"]  # None when no cascade was stored within the run
+    assert lag is None or 0 <= lag["median"] <= lag["max"] < 20
     assert "lite" in res["summary"] and "--cascade --cascade-seconds 2" in saved["rerun"]
     md = (tmp_path / "loop.md").read_text()
     assert "| memory file (MB) |" in md and "loop.png" in md
@@ -66,3 +68,26 @@ def test_bench_loop_errors_name_the_problem(tmp_path):
     with pytest.raises(ParameterError, match="learn_views"):
         run_loop_bench(tmp_path, bgs, out=tmp_path, learn_views=30)
     assert not (tmp_path / "loop.md").exists()
+
+
+def test_cascade_lags_count_frames_from_queueing_to_storing():
+    from types import SimpleNamespace
+
+    from curiosa.bench.loop import _cascade_lags
+
+    a, ab = frozenset({1}), frozenset({1, 2})
+    learner = SimpleNamespace(cascades={}, cascades_waiting_=[a], cascades_training_=[])
+    queued, lags = {}, []
+    _cascade_lags(learner, 0, {}, queued, lags)  # {1} queued at frame 0
+    learner.cascades_waiting_, learner.cascades_training_ = [], [ab]  # it grew into {1, 2}
+    _cascade_lags(learner, 2, {}, queued, lags)
+    assert lags == [] and queued == {a: 0, ab: 2}
+    learner.cascades_training_ = []
+    learner.cascades = {1: object()}  # stored at frame 5: 5 frames after the first queueing
+    _cascade_lags(learner, 5, {}, queued, lags)
+    assert lags == [5] and queued == {}
+    before = {g: id(c) for g, c in learner.cascades.items()}
+    _cascade_lags(learner, 6, before, queued, lags)  # nothing new
+    learner.cascades = {**learner.cascades, 7: object()}  # trained inside its frame
+    _cascade_lags(learner, 9, before, queued, lags)
+    assert lags == [5, 0]

@@ -93,12 +93,17 @@ def _run_one(job: tuple) -> dict:
                                 cascade_params=params, cascade_workers=cascade_workers)
         bar = tqdm(range(n_frames), desc=f"loop, {method}", disable=not progress,
                    unit="frame")
+        queued_at: dict[frozenset, int] = {}  # a set of groups -> frame first queued
+        lags: list[int] = []  # frames from a set's queueing to its cascade's storing
         for k in bar:
             scene, _ = learn_scenes[k]
+            before = {g: id(c) for g, c in learner.cascades.items()}
             t = time.process_time()
             r = learner.step(scene.image, f"learn{k}")
             cpu_ms[k] = (time.process_time() - t) * 1000.0
             stage_ms[k] = (r.ms_detect, r.ms_extract, r.ms_learn)
+            if cascade:
+                _cascade_lags(learner, k, before, queued_at, lags)
             if (k + 1) % sample == 0 or k + 1 == n_frames:
                 samples.append({"frames": k + 1, "rss_mb": round(_rss_mb(), 1),
                                 "groups": len(mem.grouper),
@@ -149,10 +154,28 @@ def _run_one(job: tuple) -> dict:
         "cascade_workers": cascade_workers if cascade else None,
         "cascades": n_cascades,
         "cascades_stored_at_end": stored_at_end,
+        "cascade_lag_frames": ({"stored": len(lags), "mean": round(float(np.mean(lags)), 1),
+                                "median": float(np.median(lags)), "max": int(max(lags))}
+                               if lags else None),
         "finish_s": round(finish_s, 2),
         "cascade_params": {**LOOP_CASCADE_PARAMS, **(params or {})} if cascade else None,
         "_stage_ms": stage_ms,
     }
+
+
+def _cascade_lags(learner, k: int, before: dict, queued_at: dict, lags: list) -> None:
+    """After frame ``k``: note the sets newly queued or in training, and for each cascade
+    stored in this frame the frames since its set (or a set it grew from) was first
+    queued (0 when it was trained inside the frame that made it due)."""
+    for s in learner.cascades_waiting_ + learner.cascades_training_:
+        queued_at.setdefault(s, k)
+    for g, c in learner.cascades.items():
+        if before.get(g) == id(c):
+            continue
+        served = [s for s in queued_at if g in s]
+        lags.append(k - min((queued_at[s] for s in served), default=k))
+        for s in served:
+            del queued_at[s]
 
 
 def _plot(path: Path, runs: list[dict]) -> None:
@@ -227,6 +250,9 @@ def _markdown(res: dict) -> str:
         row("cascades at the end / still training or queued",
             lambda r: f"{r['cascades']} / {r['samples'][-1]['cascades_training']} + "
                       f"{r['samples'][-1]['cascades_queued']}")
+        row("frames from a set's queueing to its cascade (stored: mean / median / max)",
+            lambda r: "–" if not r["cascade_lag_frames"] else
+            "{stored}: {mean} / {median:g} / {max}".format(**r["cascade_lag_frames"]))
     row("RSS growth over the run (MB)", lambda r: r["rss_growth_mb"])
     row("memory file (MB)", lambda r: r["memory_file_mb"])
     row("reopen the memory and its detectors (s)", lambda r: r["reopen_s"])
