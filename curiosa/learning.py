@@ -89,10 +89,11 @@ def cascade_trainer():
 
 
 def train_cascade_job(crops: list[np.ndarray], masks: list, negatives: list[np.ndarray],
-                      params: dict) -> tuple[str, dict] | None:
-    """Train one cascade (:func:`cascade_trainer`) and return its OpenCV XML and its
-    training figures, or None when no stage could be trained (out of time, or of
-    negatives). Module-level, so that dask workers can run it (``cascade_workers``)."""
+                      params: dict) -> tuple[str, dict, int] | None:
+    """Train one cascade (:func:`cascade_trainer`) and return its OpenCV XML, its
+    training figures and the number of fragments it learned from, or None when no stage
+    could be trained (out of time, or of negatives). Module-level, so that dask workers
+    can run it (``cascade_workers``)."""
     try:
         trainer = cascade_trainer()(crops, masks, negatives, **params)
     except NoStageTrained:
@@ -100,15 +101,7 @@ def train_cascade_job(crops: list[np.ndarray], masks: list, negatives: list[np.n
     return trainer.to_xml_string(), {
         "stages": len(trainer.stages_), "weak": sum(len(st) for st, _ in trainer.stages_),
         "training_s": round(trainer.training_time_, 1),
-        "negative_images": trainer.n_negative_images_}
-
-
-def _train_cascade_counted(crops: list[np.ndarray], masks: list,
-                           negatives: list[np.ndarray], params: dict
-                           ) -> tuple[str, dict, int] | None:
-    """:func:`train_cascade_job` with the number of positives it learned from."""
-    result = train_cascade_job(crops, masks, negatives, params)
-    return None if result is None else (*result, len(crops))
+        "negative_images": trainer.n_negative_images_}, len(crops)
 
 
 #: Kind under which a group's cascade is stored in the memory.
@@ -1038,7 +1031,7 @@ class ObjectLearner:
         result = None if job is None else train_cascade_job(*job)
         if result is None:  # out of time, or of negatives: again at the next training
             return False
-        self._store_cascade(linked, *result, n_positives=len(job[0]))
+        self._store_cascade(linked, *result)
         return True
 
     def _store_cascade(self, linked: set[int], xml: str, stats: dict,
@@ -1124,7 +1117,7 @@ class ObjectLearner:
             job = self._cascade_job(set(linked))
             if job is None:  # no negatives yet: queued again when the set grows
                 continue
-            self._jobs.submit(linked, _train_cascade_counted, *job)
+            self._jobs.submit(linked, train_cascade_job, *job)
             busy |= linked
             free -= 1
         self._waiting = left

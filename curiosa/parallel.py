@@ -211,9 +211,6 @@ class BackgroundJobs:
         """Jobs submitted and not yet released."""
         return len(self._running)
 
-    def __contains__(self, key: Any) -> bool:
-        return key in self._running
-
     def keys(self) -> list[Any]:
         return list(self._running)
 
