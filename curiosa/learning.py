@@ -859,6 +859,8 @@ class ObjectLearner:
                       if self.cascade and (self.cascade_workers or cascade_scheduler)
                       else None)
         self._waiting: set[frozenset[int]] = set()
+        if self._jobs is not None and cascade_scheduler is not None:
+            self._jobs.start()  # a wrong address is refused here, not after a frame
         self.detector = KeypointDetector(method, budget_ms=budget_ms, threads=threads)
         # cascade only: the recent frames its negatives are painted from
         self.frames_ = RecentFrames(

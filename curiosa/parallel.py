@@ -37,6 +37,10 @@ def local_cluster(n_workers: int | None = None):
     )
 
 
+#: Seconds to wait for a scheduler given by address before saying it cannot be reached.
+SCHEDULER_TIMEOUT_S = 10
+
+
 @contextlib.contextmanager
 def dask_client(workers: int | None = None, scheduler: str | None = None) -> Iterator[Any]:
     """A dask ``Client``: to ``scheduler`` if given, else to a new ``LocalCluster`` of
@@ -49,7 +53,11 @@ def dask_client(workers: int | None = None, scheduler: str | None = None) -> Ite
 
     cluster = None
     if scheduler is not None:
-        client = Client(scheduler)
+        try:
+            client = Client(scheduler, timeout=SCHEDULER_TIMEOUT_S)
+        except (OSError, TimeoutError, ValueError) as exc:  # a wrong or dead address
+            raise ParameterError(
+                f"cannot reach the dask scheduler {scheduler!r}: {exc}") from None
     else:
         cluster = local_cluster(workers)
         client = Client(cluster)
@@ -192,11 +200,16 @@ class BackgroundJobs:
         self._client: Any = None
         self._running: dict[Any, Any] = {}  # key -> dask future
 
+    def start(self) -> None:
+        """Make the local cluster, or connect to the scheduler, now rather than at the
+        first :meth:`submit` (a wrong address is then refused before any work)."""
+        self._ensure_client()
+
     def _ensure_client(self) -> Any:
         if self._client is None:
-            self._stack = contextlib.ExitStack()
-            self._client = self._stack.enter_context(
-                dask_client(self.workers, self.scheduler))
+            stack = contextlib.ExitStack()
+            self._client = stack.enter_context(dask_client(self.workers, self.scheduler))
+            self._stack = stack
         return self._client
 
     @property

@@ -786,3 +786,13 @@ def test_background_jobs_errors():
         BackgroundJobs(0)
     with pytest.raises(ParameterError, match="cascade_workers"):
         ObjectLearner(None, cascade=True, cascade_workers=-1)
+
+
+def test_a_scheduler_that_cannot_be_reached_is_refused_before_any_frame(tmp_path, frames):
+    path = tmp_path / "s.mem"
+    with Memory(path) as mem:
+        ObjectLearner(mem, min_members=3).step(frames[0][1], frames[0][0])
+    with Memory(path) as mem:
+        with pytest.raises(ParameterError, match="cannot reach the dask scheduler"):
+            ObjectLearner(mem, cascade=True, cascade_scheduler="tcp://127.0.0.1:9")
+        assert mem.n_steps == 1  # what was learned before is still there
